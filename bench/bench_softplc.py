@@ -1,5 +1,6 @@
-"""Soft PLC benchmark: scan time of the reference program against hand-written Python, and the
-Modbus FC16 round trip against ``softplc serve``.
+"""Soft PLC benchmark: scan time of the reference program against hand-written Python, the
+Modbus FC16 round trip against ``softplc serve``, and the Modbus server's CPU per request while
+the PLC application scans every millisecond.
 
 Run alone with ``.venv/bin/python -m bench.bench_softplc``; ``make bench`` calls ``main()``.
 """
@@ -7,8 +8,10 @@ Run alone with ``.venv/bin/python -m bench.bench_softplc``; ``make bench`` calls
 from __future__ import annotations
 
 import logging
+import os
 import socket
 import statistics
+import struct
 import subprocess
 import sys
 import time
@@ -190,6 +193,61 @@ def _modbus_round_trip() -> tuple[float, float, bool]:
     return statistics.median(samples), samples[int(0.95 * (len(samples) - 1))], landed
 
 
+SERVER_REQUESTS = 3000
+
+
+def _server_cpu_per_request() -> tuple[float, float, float]:
+    """CPU of the soft PLC process per FC 23 request (the gateway's batch write + result read:
+    24 registers written, 14 read), over a raw socket: (CPU us per request above the idle rate,
+    round trip median us, p99 us). The process runs the real application on the wall clock
+    (1 ms task, ``gateway.softplc_harness``); the write goes to a word it does not use."""
+    import json
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gateway.softplc_harness", "--tcp"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None and proc.stdin is not None
+        port = json.loads(proc.stdout.readline())["port"]
+
+        def ticks() -> int:
+            with open(f"/proc/{proc.pid}/stat") as fh:
+                f = fh.read().rsplit(")", 1)[1].split()
+            return int(f[11]) + int(f[12])
+
+        hz = os.sysconf("SC_CLK_TCK")
+        t0, w0 = ticks(), time.monotonic()
+        time.sleep(3.0)
+        idle_per_s = (ticks() - t0) / (time.monotonic() - w0)
+        pdu = struct.pack(">BHHHHB", 23, 1024 + 900, 14, 1024 + 1000, 24, 48) + bytes(48)
+        rtts = []
+        with socket.create_connection(("127.0.0.1", port), timeout=5) as sock:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            t0, w0 = ticks(), time.monotonic()
+            for i in range(SERVER_REQUESTS):
+                a = time.perf_counter()
+                sock.sendall(struct.pack(">HHHB", i & 0xFFFF, 0, len(pdu) + 1, 1) + pdu)
+                got = b""
+                while len(got) < 7 or len(got) < 6 + struct.unpack(">H", got[4:6])[0]:
+                    chunk = sock.recv(512)
+                    if not chunk:
+                        raise RuntimeError("connection closed by the soft PLC")
+                    got += chunk
+                rtts.append((time.perf_counter() - a) * 1e6)
+                if got[7] != 23:
+                    raise RuntimeError(f"FC 23 answered with an exception: {got[7:].hex()}")
+            busy = (ticks() - t0) - idle_per_s * (time.monotonic() - w0)
+        proc.stdin.write("quit\n")
+        proc.stdin.flush()
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    rtts.sort()
+    return busy / hz * 1e6 / SERVER_REQUESTS, statistics.median(rtts), rtts[int(0.99 * len(rtts))]
+
+
 def main() -> list[dict]:
     """Measure and return the figures (see bench/__main__.py)."""
     # Interleaved repetitions, best of each: both see the same load on a shared machine. The
@@ -266,6 +324,18 @@ def main() -> list[dict]:
                 "note": f"not measured: {exc}",
             }
         )
+    try:
+        cpu, rtt50, rtt99 = _server_cpu_per_request()
+        figures += [
+            {"name": "soft PLC Modbus server CPU per FC23 request", "value": round(cpu, 1),
+             "unit": "us", "command": COMMAND,
+             "note": f"{SERVER_REQUESTS} requests (write 24 + read 14 registers), PLC application "
+             "on a 1 ms wall-clock task; process CPU above its idle rate"},
+            {"name": "FC23 round trip against the scanning application", "value": round(rtt50, 1),
+             "unit": "us (median)", "command": COMMAND, "note": f"p99 {rtt99:.0f} us"},
+        ]  # fmt: skip
+    except (RuntimeError, OSError, ValueError) as exc:
+        logger.error("server CPU not measured: %s", exc)
     return figures
 
 

@@ -21,6 +21,14 @@ address beyond a table gets exception 2 (illegal data address). A bad count or b
 value). Writes to %QX/%QW are accepted as OpenPLC does, and the program overwrites them at the end
 of its next scan. A request is never able to stop the runtime: whatever goes wrong while serving
 it becomes a Modbus exception (4, device failure, for an internal error) and a log line.
+
+The application layer (function codes, checks, the lock) is ``plc.runtime.modbus_pdu``; this
+module frames it: Modbus TCP (MBAP header, several outstanding transactions per connection, one
+asyncio task per connection) and Modbus RTU (pyserial; a frame ends at its own length or at a
+silence of 3.5 characters, CRC checked). Both are our own rather than pymodbus' server, which
+took about three times the CPU per request (see docs/softplc.md, "Performance"): the soft PLC's
+server shares the GIL with the scan thread, so its cost shows up as scan jitter and round-trip
+time.
 """
 
 from __future__ import annotations
@@ -29,438 +37,189 @@ import asyncio
 import logging
 import struct
 import threading
-from collections.abc import Callable, Sequence
+import time
 from contextlib import suppress
-from dataclasses import dataclass
 from typing import Any
 
-from pymodbus.constants import ExcCodes
-from pymodbus.datastore import ModbusServerContext
-from pymodbus.exceptions import ModbusIOException, NoSuchIdException
-from pymodbus.framer import FramerRTU, FramerType
-from pymodbus.pdu import ExceptionResponse, ModbusPDU
-from pymodbus.pdu.bit_message import (
-    ReadCoilsRequest,
-    ReadDiscreteInputsRequest,
-    WriteMultipleCoilsRequest,
-    WriteSingleCoilRequest,
-)
-from pymodbus.pdu.register_message import (
-    MaskWriteRegisterRequest,
-    ReadHoldingRegistersRequest,
-    ReadInputRegistersRequest,
-    ReadWriteMultipleRegistersRequest,
-    WriteMultipleRegistersRequest,
-    WriteSingleRegisterRequest,
-)
-from pymodbus.server import ModbusSerialServer, ModbusTcpServer
-from pymodbus.server.requesthandler import ServerRequestHandler
+from pymodbus.framer import FramerRTU
 
-from .image import N_BITS, N_HOLDING_REGISTERS, N_INPUT_REGISTERS
+from .modbus_pdu import (
+    BIT_TABLE_SIZE,
+    HOLDING_TABLE_SIZE,
+    INPUT_REGISTER_TABLE_SIZE,
+    MAX_READ_BITS,
+    MAX_READ_REGISTERS,
+    MAX_RW_WRITE_REGISTERS,
+    MAX_WRITE_BITS,
+    MAX_WRITE_REGISTERS,
+    PduHandler,
+    ServerStats,
+)
 
 logger = logging.getLogger(__name__)
 
-# Table sizes (OpenPLC v3: BUFFER_SIZE 1024 bytes of bits, 1024 words per word area).
-BIT_TABLE_SIZE = N_BITS
-INPUT_REGISTER_TABLE_SIZE = N_INPUT_REGISTERS
-HOLDING_TABLE_SIZE = N_HOLDING_REGISTERS
-
-# Protocol limits (Modbus application protocol v1.1b3, 6.1-6.17).
-MAX_READ_BITS = 2000
-MAX_WRITE_BITS = 1968
-MAX_READ_REGISTERS = 125
-MAX_WRITE_REGISTERS = 123
-MAX_RW_WRITE_REGISTERS = 121
-
-FC_READ_COILS = 1
-FC_READ_DISCRETE = 2
-FC_READ_HOLDING = 3
-FC_READ_INPUT = 4
-FC_WRITE_COIL = 5
-FC_WRITE_REGISTER = 6
-FC_WRITE_COILS = 15
-FC_WRITE_REGISTERS = 16
-FC_MASK_WRITE = 22
-FC_READ_WRITE = 23
-
-_TABLE_OF_FC = {
-    FC_READ_COILS: "co",
-    FC_WRITE_COIL: "co",
-    FC_WRITE_COILS: "co",
-    FC_READ_DISCRETE: "di",
-    FC_READ_INPUT: "ir",
-    FC_READ_HOLDING: "hr",
-    FC_WRITE_REGISTER: "hr",
-    FC_WRITE_REGISTERS: "hr",
-    FC_MASK_WRITE: "hr",
-    FC_READ_WRITE: "hr",
-}
-_TABLE_SIZE = {
-    "co": BIT_TABLE_SIZE,
-    "di": BIT_TABLE_SIZE,
-    "ir": INPUT_REGISTER_TABLE_SIZE,
-    "hr": HOLDING_TABLE_SIZE,
-}
-
-
-class ImageAccess:
-    """Bit and register access to a runtime's process image, by Modbus table.
-
-    ``rt.image`` (``plc.runtime.image.ProcessImage``) keeps one list per Modbus table in
-    OpenPLC's layout already (holding registers 0..8191 covering %QW, %MW, %MD, %ML high word
-    first); the runtime latches inputs and memory from it at scan start and publishes outputs and
-    memory to it at scan end. Every method must be called with ``rt.io_lock`` held.
-    """
-
-    _TABLE_NAME = {
-        "co": "coils",
-        "di": "discrete_inputs",
-        "ir": "input_registers",
-        "hr": "holding_registers",
-    }
-
-    def __init__(self, rt: Any) -> None:
-        self.image = rt.image
-
-    def read(self, table: str, address: int, count: int) -> list[Any]:
-        values = self.image.read(self._TABLE_NAME[table], address, count)
-        if table in ("co", "di"):
-            return [bool(v) for v in values]
-        return [int(v) & 0xFFFF for v in values]
-
-    def write(self, table: str, address: int, values: Sequence[Any]) -> None:
-        self.image.write(self._TABLE_NAME[table], address, list(values))
-
-
-@dataclass
-class ServerStats:
-    """Counters of what the server has answered (read them under no lock; ints are atomic)."""
-
-    requests: int = 0
-    exceptions: int = 0
-    errors: int = 0
-
-
-class RuntimeContext(ModbusServerContext):
-    """A pymodbus server context over a runtime's process image.
-
-    It replaces the deprecated device contexts: pymodbus calls ``async_getValues`` /
-    ``async_setValues`` for every request and gets values or an ``ExcCodes``. Both take the
-    runtime's ``io_lock`` and never await while holding it, so each call is atomic between two
-    scans; requests that read and write (FC 5, 6, 22, 23) hold the lock over both halves.
-    """
-
-    def __init__(self, rt: Any, device_ids: Sequence[int] | None = None) -> None:
-        # Deliberately not calling super().__init__: it builds deprecated device contexts and
-        # logs a deprecation warning. The base server treats old_simulator contexts as opaque.
-        self.rt = rt
-        self.lock: threading.RLock = rt.io_lock
-        self.access = ImageAccess(rt)
-        self.old_simulator = True
-        self.simdevices = []
-        self._device_ids = list(device_ids) if device_ids else None
-        self.stats = ServerStats()
-
-    def device_ids(self) -> list[int]:
-        return list(self._device_ids) if self._device_ids else [0]
-
-    def _check_device(self, device_id: int) -> None:
-        if self._device_ids is not None and device_id not in self._device_ids:
-            raise NoSuchIdException(f"device id {device_id} is not served")
-
-    @staticmethod
-    def _range_ok(table: str, address: int, count: int) -> bool:
-        return 0 <= address and count >= 1 and address + count <= _TABLE_SIZE[table]
-
-    async def async_getValues(
-        self, device_id: int, func_code: int, address: int, count: int = 1
-    ) -> list[int] | list[bool] | ExcCodes:
-        self._check_device(device_id)
-        table = _TABLE_OF_FC.get(func_code)
-        if table is None:
-            return ExcCodes.ILLEGAL_FUNCTION
-        if not self._range_ok(table, address, count):
-            return ExcCodes.ILLEGAL_ADDRESS
-        with self.lock:
-            return self.access.read(table, address, count)
-
-    async def async_setValues(
-        self,
-        device_id: int,
-        func_code: int,
-        address: int,
-        values: Sequence[int] | Sequence[bool],
-    ) -> ExcCodes | None:
-        self._check_device(device_id)
-        table = _TABLE_OF_FC.get(func_code)
-        if table not in ("co", "hr"):
-            return ExcCodes.ILLEGAL_FUNCTION
-        if not self._range_ok(table, address, len(values)):
-            return ExcCodes.ILLEGAL_ADDRESS
-        if table == "co":
-            payload: list[Any] = [bool(v) for v in values]
-        else:
-            payload = [int(v) for v in values]
-            if any(not 0 <= v <= 0xFFFF for v in payload):
-                return ExcCodes.ILLEGAL_VALUE
-        with self.lock:
-            self.access.write(table, address, payload)
-        return None
-
-
-# -- request classes: strict checks with the standard's exception codes ------------------------
-#
-# pymodbus' own decoders reject a count out of range while decoding, and the server then answers
-# exception 1 (illegal function). The standard wants exception 3 (illegal data value), so the
-# decoders below accept any count and datastore_update checks it.
-
-
-def _exc(pdu: ModbusPDU, code: ExcCodes) -> ExceptionResponse:
-    return ExceptionResponse(
-        pdu.function_code, code, device_id=pdu.dev_id, transaction=pdu.transaction_id
-    )
-
-
-class _CountedRead:
-    """Mixin of the four read requests: decode address and count whatever the count, and answer
-    exception 3 (illegal value) when the count is outside ``1..max_count``."""
-
-    max_count: int = 0
-    address: int
-    count: int
-
-    def decode(self, data: bytes) -> None:
-        self.address, self.count = struct.unpack(">HH", data[:4])
-
-    async def datastore_update(self, context: Any, device_id: int) -> ModbusPDU:
-        if not 1 <= self.count <= self.max_count:
-            return _exc(self, ExcCodes.ILLEGAL_VALUE)  # type: ignore[arg-type]
-        return await super().datastore_update(context, device_id)  # type: ignore[misc]
-
-
-class _ReadCoils(_CountedRead, ReadCoilsRequest):
-    max_count = MAX_READ_BITS
-
-
-class _ReadDiscrete(_CountedRead, ReadDiscreteInputsRequest):
-    max_count = MAX_READ_BITS
-
-
-class _ReadHolding(_CountedRead, ReadHoldingRegistersRequest):
-    max_count = MAX_READ_REGISTERS
-
-
-class _ReadInput(_CountedRead, ReadInputRegistersRequest):
-    max_count = MAX_READ_REGISTERS
-
-
-class _WriteCoil(WriteSingleCoilRequest):
-    """FC 5: the value must be 16#FF00 (ON) or 16#0000 (OFF), else exception 3."""
-
-    _raw_value: int = 0
-
-    def decode(self, data: bytes) -> None:
-        self.address, self._raw_value = struct.unpack(">HH", data[:4])
-        self.bits = [self._raw_value == 0xFF00]
-
-    async def datastore_update(self, context: Any, device_id: int) -> ModbusPDU:
-        if self._raw_value not in (0x0000, 0xFF00):
-            return _exc(self, ExcCodes.ILLEGAL_VALUE)
-        with context.lock:
-            return await super().datastore_update(context, device_id)
-
-
-class _WriteRegister(WriteSingleRegisterRequest):
-    """FC 6: write then read back in one critical section."""
-
-    async def datastore_update(self, context: Any, device_id: int) -> ModbusPDU:
-        with context.lock:
-            return await super().datastore_update(context, device_id)
-
-
-class _WriteCoils(WriteMultipleCoilsRequest):
-    def decode(self, data: bytes) -> None:
-        self.address, self.count, self.byte_count = struct.unpack(">HHB", data[0:5])
-        self.data_byte_count = len(data) - 5
-        payload = data[5 : 5 + self.byte_count]
-        bits: list[bool] = []
-        for byte in payload:
-            bits.extend(bool(byte >> i & 1) for i in range(8))
-        self.bits = bits[: self.count]
-
-    async def datastore_update(self, context: Any, device_id: int) -> ModbusPDU:
-        if not 1 <= self.count <= MAX_WRITE_BITS or len(self.bits) != self.count:
-            return _exc(self, ExcCodes.ILLEGAL_VALUE)
-        return await super().datastore_update(context, device_id)
-
-
-class _WriteRegisters(WriteMultipleRegistersRequest):
-    def decode(self, data: bytes) -> None:
-        self.address, self.count, self.byte_count = struct.unpack(">HHB", data[:5])
-        self._payload_byte_count = len(data) - 5
-        n = min(self.count, self._payload_byte_count // 2)
-        self.registers = list(struct.unpack(f">{n}H", data[5 : 5 + 2 * n]))
-
-    async def datastore_update(self, context: Any, device_id: int) -> ModbusPDU:
-        if not 1 <= self.count <= MAX_WRITE_REGISTERS or len(self.registers) != self.count:
-            return _exc(self, ExcCodes.ILLEGAL_VALUE)
-        return await super().datastore_update(context, device_id)
-
-
-class _ReadWrite(ReadWriteMultipleRegistersRequest):
-    def decode(self, data: bytes) -> None:
-        (
-            self.read_address,
-            self.read_count,
-            self.write_address,
-            self.write_count,
-            self.write_byte_count,
-        ) = struct.unpack(">HHHHB", data[:9])
-        self._payload_byte_count = len(data) - 9
-        n = min(self.write_count, self._payload_byte_count // 2)
-        self.write_registers = list(struct.unpack(f">{n}H", data[9 : 9 + 2 * n]))
-
-    async def datastore_update(self, context: Any, device_id: int) -> ModbusPDU:
-        if not 1 <= self.read_count <= MAX_READ_REGISTERS:
-            return _exc(self, ExcCodes.ILLEGAL_VALUE)
-        if not 1 <= self.write_count <= MAX_RW_WRITE_REGISTERS:
-            return _exc(self, ExcCodes.ILLEGAL_VALUE)
-        if len(self.write_registers) != self.write_count:
-            return _exc(self, ExcCodes.ILLEGAL_VALUE)
-        with context.lock:  # write then read in one critical section (no await suspends)
-            return await super().datastore_update(context, device_id)
-
-
-class _MaskWrite(MaskWriteRegisterRequest):
-    async def datastore_update(self, context: Any, device_id: int) -> ModbusPDU:
-        with context.lock:
-            return await super().datastore_update(context, device_id)
-
-
-CUSTOM_PDUS: list[type[ModbusPDU]] = [
-    _ReadCoils,
-    _ReadDiscrete,
-    _ReadHolding,
-    _ReadInput,
-    _WriteCoil,
-    _WriteRegister,
-    _WriteCoils,
-    _WriteRegisters,
-    _ReadWrite,
-    _MaskWrite,
+__all__ = [
+    "BIT_TABLE_SIZE",
+    "HOLDING_TABLE_SIZE",
+    "INPUT_REGISTER_TABLE_SIZE",
+    "MAX_READ_BITS",
+    "MAX_READ_REGISTERS",
+    "MAX_RW_WRITE_REGISTERS",
+    "MAX_WRITE_BITS",
+    "MAX_WRITE_REGISTERS",
+    "ModbusServer",
+    "ServerStats",
 ]
 
-
-def _make_trace(stats: ServerStats) -> Callable[[bool, ModbusPDU], ModbusPDU]:
-    def trace_pdu(sending: bool, pdu: ModbusPDU) -> ModbusPDU:
-        if sending:
-            if isinstance(pdu, ExceptionResponse):
-                stats.exceptions += 1
-        else:
-            stats.requests += 1
-        return pdu
-
-    return trace_pdu
+_MBAP = struct.Struct(">HHHB")
+# Modbus TCP ADU: 7 header bytes + at most 253 PDU bytes. A longer frame with a plausible header is
+# still read whole and answered (exception 3 for its count) rather than left to desynchronise
+# the stream; a length beyond this bound is not Modbus.
+MAX_TCP_LENGTH = 1024
 
 
-class _Handler(ServerRequestHandler):
-    """Connection handler: every complete frame of a chunk is served, in order.
+class _TcpConnection(asyncio.Protocol):
+    """One Modbus TCP connection: every complete frame of the buffer is answered, in order.
 
-    pymodbus' own handler decodes one frame per received chunk and leaves the rest in its buffer
-    until more bytes arrive, so pipelined TCP requests, or an RTU request that follows a
-    broadcast back to back, wait for unrelated traffic. It also answers an undecodable request
-    with function code 0x80 instead of ``0x80 | fc``. Both are fixed here.
+    A header that is not Modbus (protocol id other than 0, a length outside 2..1024) cannot be
+    resynchronised inside the stream: what is buffered is dropped without an answer and the
+    connection stays open for the next frame.
     """
 
-    def callback_data(self, data: bytes, addr: tuple | None = None) -> int:
-        data = self.trace_packet(False, data)
-        used_total = 0
-        while used_total < len(data):
+    def __init__(self, handler: PduHandler) -> None:
+        self.handler = handler
+        self.buf = b""
+        self.transport: asyncio.Transport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def data_received(self, data: bytes) -> None:
+        buf = self.buf + data if self.buf else data
+        out = []
+        pos, n = 0, len(buf)
+        handle = self.handler.handle
+        while n - pos >= 7:
+            tid, proto, length, unit = _MBAP.unpack_from(buf, pos)
+            if proto != 0 or not 2 <= length <= MAX_TCP_LENGTH:
+                logger.debug("dropping %d bytes: not a Modbus TCP frame", n - pos)
+                pos = n
+                break
+            end = pos + 6 + length
+            if end > n:
+                break
+            resp = handle(buf[pos + 7 : end])
+            out.append(_MBAP.pack(tid, 0, len(resp) + 1, unit) + resp)
+            pos = end
+        self.buf = buf[pos:] if pos < n else b""
+        if out and self.transport is not None:
+            self.transport.write(out[0] if len(out) == 1 else b"".join(out))
+
+
+def _rtu_request_size(buf: bytes | bytearray) -> int | None:
+    """Length of the RTU request frame at the start of ``buf`` (address, PDU, CRC), from its
+    function code and byte count; None when more bytes are needed to tell, 0 when the function
+    code is not one the server knows (the frame then ends at the line's silence)."""
+    if len(buf) < 2:
+        return None
+    fc = buf[1]
+    if fc in (1, 2, 3, 4, 5, 6):
+        return 8
+    if fc == 22:
+        return 10
+    if fc in (15, 16):
+        return None if len(buf) < 7 else 9 + buf[6]
+    if fc == 23:
+        return None if len(buf) < 11 else 13 + buf[10]
+    return 0
+
+
+def _crc_ok(frame: bytes) -> bool:
+    return FramerRTU.compute_CRC(frame[:-2]) == (frame[-2] << 8 | frame[-1])
+
+
+def _with_crc(frame: bytes) -> bytes:
+    return frame + FramerRTU.compute_CRC(frame).to_bytes(2, "big")
+
+
+class _RtuServer:
+    """Modbus RTU slave on a serial device, in its own thread (pyserial, blocking reads).
+
+    A frame ends at its own length (known from the function code and byte count), so requests
+    that arrive back to back (a pseudo-terminal, a master that sends right after a broadcast) are
+    each served; a frame of an unknown function code ends at a silence of 3.5 characters (at
+    least 1.75 ms, as the standard fixes above 19200 baud) and, when its CRC is good and it is
+    addressed to us, gets exception 1. A bad CRC drops what is buffered. Only ``device_id`` is
+    answered; id 0 is a broadcast: applied, never answered.
+    """
+
+    def __init__(self, handler: PduHandler, device: str, baud: int, device_id: int) -> None:
+        import serial  # pyserial: only needed when RTU is served
+
+        self.handler = handler
+        self.device_id = device_id
+        self.silence_s = max(3.5 * 11 / baud, 0.00175)
+        self.port = serial.Serial(device, baudrate=baud, timeout=0.05)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="modbus-rtu", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout_s: float) -> None:
+        self._stop.set()
+        self._thread.join(timeout_s)
+        with suppress(Exception):
+            self.port.close()
+
+    def _serve_frame(self, frame: bytes) -> None:
+        dev = frame[0]
+        if dev != self.device_id and dev != 0:
+            return  # another slave's: silent, as on an RS-485 line
+        pdu = frame[1:-2]
+        resp = self.handler.handle(pdu)
+        if dev != 0:
+            self.port.write(_with_crc(bytes((dev,)) + resp))
+
+    def _run(self) -> None:
+        buf = b""
+        last_rx = time.monotonic()
+        port = self.port
+        while not self._stop.is_set():
             try:
-                used, pdu = self.framer.handleFrame(data[used_total:], 0, 0)
-            except ModbusIOException as exc:
-                fc = exc.fcode or _function_code_of(self.framer, data[used_total:])
-                response = ExceptionResponse(
-                    fc & 0x7F,
-                    exception_code=ExcCodes.ILLEGAL_FUNCTION,
-                    device_id=exc.dev_id,
-                    transaction=exc.transaction_id,
-                )
-                self.server_send(response, addr)
-                return len(data)  # cannot resynchronise inside this chunk: drop it
-            used_total += used
-            if pdu is None:
-                break
-            self.loop.create_task(self._serve_pdu(self.trace_pdu(False, pdu), addr))
-            if used == 0:
-                break
-        return used_total
-
-    async def _serve_pdu(self, pdu: ModbusPDU, addr: tuple | None) -> None:
-        server = self.server
-        try:
-            if server.broadcast_enable and not pdu.dev_id:
-                for dev_id in server.context.device_ids():
-                    await pdu.datastore_update(server.context, dev_id)
-                return  # a broadcast is never answered
-            response = await pdu.datastore_update(server.context, pdu.dev_id)
-        except NoSuchIdException:
-            if server.ignore_missing_devices:
-                return  # not ours: silent, as an RS-485 slave
-            response = ExceptionResponse(pdu.function_code, ExcCodes.GATEWAY_NO_RESPONSE)
-        except Exception:  # noqa: BLE001 - a request must never stop the server
-            logger.exception("internal error serving function code %s", pdu.function_code)
-            response = ExceptionResponse(pdu.function_code, ExcCodes.DEVICE_FAILURE)
-        response.transaction_id = pdu.transaction_id
-        response.dev_id = pdu.dev_id
-        self.server_send(response, addr)
-
-
-def _function_code_of(framer: Any, data: bytes) -> int:
-    pos = 1 if isinstance(framer, FramerRTU) else 7
-    return data[pos] if len(data) > pos else 0
-
-
-class _TcpServer(ModbusTcpServer):
-    def callback_new_connection(self) -> ServerRequestHandler:
-        return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
-
-
-class _FramerRTU(FramerRTU):
-    """RTU framing that ends a frame at its own length.
-
-    pymodbus' RTU decoder consumes the whole received chunk for the first frame it finds (it
-    relies on the line's silent intervals). On a pseudo-terminal, or with a master that sends
-    right after a broadcast, two frames can arrive in one chunk; this decoder returns only the
-    bytes of the frame it decoded, so the handler serves the next one too.
-    """
-
-    def decode(self, data: bytes) -> tuple[int, int, int, bytes]:
-        n = len(data)
-        for start in range(n):
-            if n - start < self.MIN_SIZE:
-                return 0, 0, 0, self.EMPTY  # wait for more bytes
-            pdu_class = self.decoder.lookupPduClass(data[start:])
-            if pdu_class is None:
-                continue  # not a known function code here: skip one byte
-            size = pdu_class.calculateRtuFrameSize(data[start:])
-            if not size or n < start + size:
-                return 0, int(data[start]), 0, self.EMPTY  # incomplete
-            end = start + size
-            crc = (data[end - 2] << 8) + data[end - 1]
-            if not FramerRTU.check_CRC(data[start : end - 2], crc):
-                return n, 0, 0, self.EMPTY  # garbage: drop the chunk
-            return end, int(data[start]), 0, data[start + 1 : end - 2]
-        return 0, 0, 0, self.EMPTY
-
-
-class _SerialServer(ModbusSerialServer):
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.framer = _FramerRTU
-
-    def callback_new_connection(self) -> ServerRequestHandler:
-        return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
+                port.timeout = self.silence_s if buf else 0.05
+                chunk = port.read(port.in_waiting or 1)
+            except Exception as exc:  # noqa: BLE001 - the line went away: log, keep trying
+                if self._stop.is_set():
+                    return
+                logger.warning("Modbus RTU read failed: %s", exc)
+                time.sleep(0.1)
+                continue
+            now = time.monotonic()
+            if chunk:
+                if buf and now - last_rx > self.silence_s * 4:
+                    buf = b""  # a stale fragment of an earlier frame
+                buf += chunk
+                last_rx = now
+            elif buf:
+                # silence: whatever is buffered is one frame (an unknown function code) or junk
+                if len(buf) >= 4 and _crc_ok(buf) and _rtu_request_size(buf) == 0:
+                    self._serve_frame(buf)
+                buf = b""
+                continue
+            while buf:
+                size = _rtu_request_size(buf)
+                if size is None or size == 0 or len(buf) < size:
+                    break
+                frame, buf = buf[:size], buf[size:]
+                if not _crc_ok(frame):
+                    logger.debug("Modbus RTU: bad CRC, dropping %d bytes", len(frame) + len(buf))
+                    buf = b""
+                    break
+                try:
+                    self._serve_frame(frame)
+                except Exception:  # noqa: BLE001 - a request must never stop the server
+                    logger.exception("Modbus RTU: could not answer")
 
 
 class ModbusServer:
@@ -506,12 +265,13 @@ class ModbusServer:
         self.rtu_device = rtu_device
         self.baud = baud
         self.device_id = device_id
-        self.tcp_context = RuntimeContext(rt)
-        self.rtu_context = RuntimeContext(rt, device_ids=[device_id])
+        self.tcp_handler = PduHandler(rt)
+        self.rtu_handler = PduHandler(rt)
         self.tcp_address: tuple[str, int] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
-        self._servers: list[Any] = []
+        self._tcp: asyncio.Server | None = None
+        self._rtu: _RtuServer | None = None
         self._ready = threading.Event()
         self._start_error: BaseException | None = None
         self._stop_event: asyncio.Event | None = None
@@ -519,9 +279,11 @@ class ModbusServer:
     @property
     def stats(self) -> ServerStats:
         """Requests and exceptions over both transports."""
+        a, b = self.tcp_handler.stats, self.rtu_handler.stats
         return ServerStats(
-            requests=self.tcp_context.stats.requests + self.rtu_context.stats.requests,
-            exceptions=self.tcp_context.stats.exceptions + self.rtu_context.stats.exceptions,
+            requests=a.requests + b.requests,
+            exceptions=a.exceptions + b.exceptions,
+            errors=a.errors + b.errors,
         )
 
     def start(self, timeout_s: float = 10.0) -> None:
@@ -538,7 +300,7 @@ class ModbusServer:
             )
 
     def stop(self, timeout_s: float = 10.0) -> None:
-        """Stop serving and join the thread (idempotent)."""
+        """Stop serving and join the threads (idempotent)."""
         if self._thread is None:
             return
         loop, ev = self._loop, self._stop_event
@@ -568,31 +330,16 @@ class ModbusServer:
         self._stop_event = asyncio.Event()
         try:
             if self.port is not None:
-                tcp = _TcpServer(
-                    self.tcp_context,
-                    address=(self.host, self.port),
-                    custom_pdu=CUSTOM_PDUS,
-                    trace_pdu=_make_trace(self.tcp_context.stats),
+                handler = self.tcp_handler
+                self._tcp = await self._loop.create_server(
+                    lambda: _TcpConnection(handler), self.host, self.port, reuse_address=True
                 )
-                self._servers.append(tcp)
-                await tcp.serve_forever(background=True)
-                sockets = getattr(tcp.transport, "sockets", None) or []
-                bound = sockets[0].getsockname() if sockets else (self.host, self.port)
+                bound = self._tcp.sockets[0].getsockname()
                 self.tcp_address = (str(bound[0]), int(bound[1]))
                 logger.info("Modbus TCP serving on %s:%d", *self.tcp_address)
             if self.rtu_device is not None:
-                rtu = _SerialServer(
-                    self.rtu_context,
-                    framer=FramerType.RTU,
-                    port=self.rtu_device,
-                    baudrate=self.baud,
-                    ignore_missing_devices=True,
-                    broadcast_enable=True,
-                    custom_pdu=CUSTOM_PDUS,
-                    trace_pdu=_make_trace(self.rtu_context.stats),
-                )
-                self._servers.append(rtu)
-                await rtu.serve_forever(background=True)
+                self._rtu = _RtuServer(self.rtu_handler, self.rtu_device, self.baud, self.device_id)
+                self._rtu.start()
                 logger.info(
                     "Modbus RTU serving on %s at %d baud, device id %d",
                     self.rtu_device,
@@ -612,7 +359,11 @@ class ModbusServer:
         logger.info("Modbus server stopped")
 
     async def _shutdown(self) -> None:
-        for server in self._servers:
+        if self._tcp is not None:
+            self._tcp.close()
             with suppress(Exception):
-                await server.shutdown()
-        self._servers.clear()
+                await asyncio.wait_for(self._tcp.wait_closed(), 2.0)
+            self._tcp = None
+        if self._rtu is not None:
+            self._rtu.stop(5.0)
+            self._rtu = None
