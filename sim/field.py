@@ -113,9 +113,23 @@ class Field:
     # --------------------------------------------------------------------------- terrain
     def height_mm(self, x_mm: np.ndarray | float, y_mm: np.ndarray | float) -> np.ndarray:
         """Ground height at field points (vectorised), mm."""
+        if np.ndim(x_mm) == 0 and np.ndim(y_mm) == 0:  # one point: no array overhead
+            h = 0.0
+            for noise, amp in self._terrain:
+                h += amp * noise.at_point(float(x_mm), float(y_mm))
+            return np.array(h)
         x = np.asarray(x_mm, dtype=np.float64)
         y = np.asarray(y_mm, dtype=np.float64)
-        out = np.zeros(np.broadcast(x, y).shape)
+        shape = np.broadcast(x, y).shape
+        if math.prod(shape) <= 16:  # a few points (the wheels, a sonar): point by point
+            xb, yb = np.broadcast_arrays(x, y)
+            pts = list(zip(xb.ravel().tolist(), yb.ravel().tolist(), strict=True))
+            hs = [0.0] * len(pts)
+            for noise, amp in self._terrain:
+                for i, (px, py) in enumerate(pts):
+                    hs[i] += amp * noise.at_point(px, py)
+            return np.array(hs, dtype=np.float64).reshape(shape)
+        out = np.zeros(shape)
         for noise, amp in self._terrain:
             out += amp * noise.at(x, y)
         return out

@@ -7,6 +7,7 @@ plant comes out the same whether it is generated first or last, and tiles join w
 
 from __future__ import annotations
 
+import math
 import zlib
 
 import cv2
@@ -31,7 +32,8 @@ def rng_for(seed: int, *keys: int | str) -> np.random.Generator:
 
 def _hash2(ix: np.ndarray, iy: np.ndarray, salt: int) -> np.ndarray:
     """Uniform [0, 1) per integer lattice point (splitmix64 finaliser)."""
-    ix, iy = np.broadcast_arrays(ix, iy)
+    if np.shape(ix) != np.shape(iy):
+        ix, iy = np.broadcast_arrays(ix, iy)
     with np.errstate(over="ignore"):
         z = ix.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
         z ^= iy.astype(np.uint64) * np.uint64(0xC2B2AE3D27D4EB4F)
@@ -40,6 +42,18 @@ def _hash2(ix: np.ndarray, iy: np.ndarray, salt: int) -> np.ndarray:
         z = (z ^ (z >> np.uint64(27))) * _M2
         z = z ^ (z >> np.uint64(31))
     return (z >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+
+
+_MASK64 = 0xFFFF_FFFF_FFFF_FFFF
+
+
+def _hash2_int(ix: int, iy: int, salt: int) -> float:
+    """:func:`_hash2` of one lattice point in Python integers (the same bits, no array overhead)."""
+    z = ((ix * 0x9E3779B97F4A7C15) ^ (iy * 0xC2B2AE3D27D4EB4F) ^ salt) & _MASK64
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
+    z ^= z >> 31
+    return float(z >> 11) * (1.0 / (1 << 53))
 
 
 class ValueNoise:
@@ -74,10 +88,31 @@ class ValueNoise:
         fy = fy * fy * (3 - 2 * fy)
         ix = x0.astype(np.int64)
         iy = y0.astype(np.int64)
-        v00 = self.lattice(ix, iy)
-        v10 = self.lattice(ix + 1, iy)
-        v01 = self.lattice(ix, iy + 1)
-        v11 = self.lattice(ix + 1, iy + 1)
+        if ix.shape != iy.shape:
+            ix, iy = np.broadcast_arrays(ix, iy)
+            fx, fy = np.broadcast_arrays(fx, fy)
+        # The four corners hashed in one call (fewer small-array operations than four calls).
+        v = self.lattice(np.stack([ix, ix + 1, ix, ix + 1]), np.stack([iy, iy, iy + 1, iy + 1]))
+        v00, v10, v01, v11 = v[0], v[1], v[2], v[3]
+        a = v00 + (v10 - v00) * fx
+        b = v01 + (v11 - v01) * fx
+        return a + (b - a) * fy
+
+    def at_point(self, x_mm: float, y_mm: float) -> float:
+        """:meth:`at` of one point, in Python floats (bit for bit the same value, far cheaper)."""
+        gx = float(x_mm) / self.cell_mm
+        gy = float(y_mm) / self.cell_mm
+        x0 = math.floor(gx)
+        y0 = math.floor(gy)
+        fx = gx - x0
+        fy = gy - y0
+        fx = fx * fx * (3 - 2 * fx)
+        fy = fy * fy * (3 - 2 * fy)
+        salt = self.salt & _MASK64
+        v00 = _hash2_int(x0, y0, salt) * 2.0 - 1.0
+        v10 = _hash2_int(x0 + 1, y0, salt) * 2.0 - 1.0
+        v01 = _hash2_int(x0, y0 + 1, salt) * 2.0 - 1.0
+        v11 = _hash2_int(x0 + 1, y0 + 1, salt) * 2.0 - 1.0
         a = v00 + (v10 - v00) * fx
         b = v01 + (v11 - v01) * fx
         return a + (b - a) * fy
