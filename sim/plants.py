@@ -22,10 +22,12 @@ import numpy as np
 from sim.noise import rng_for
 
 __all__ = [
+    "OCCUPANCY_BLOCK",
     "PlantLayer",
     "PlantSpec",
     "PlantSprite",
     "draw_plant",
+    "occupancy_integral",
     "sample_area_mm2",
     "sample_height_mm",
 ]
@@ -83,6 +85,15 @@ class PlantLayer:
     a0_mm: float
     b0_mm: float
     radius_mm: float  # farthest leaf point from the stem in this layer
+    #: Integral image (int32, ``(ceil(H/b) + 1) x (ceil(W/b) + 1)``, b = ``OCCUPANCY_BLOCK``) of
+    #: the blocks of b x b texels where any channel is non-zero: the renderer skips the image
+    #: blocks that sample only empty texels (their composite would change nothing).
+    occupancy: np.ndarray | None = None
+
+    @property
+    def nbytes(self) -> int:
+        occ = 0 if self.occupancy is None else self.occupancy.nbytes
+        return self.bgra.nbytes + self.nir.nbytes + occ
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,7 +116,22 @@ class PlantSprite:
 
     @property
     def nbytes(self) -> int:
-        return sum(ly.bgra.nbytes + ly.nir.nbytes for ly in self.layers)
+        return sum(ly.nbytes for ly in self.layers)
+
+
+#: Texels per side of the blocks of a layer's occupancy image.
+OCCUPANCY_BLOCK = 4
+
+
+def occupancy_integral(bgra: np.ndarray, nir: np.ndarray) -> np.ndarray:
+    """Integral image of the ``OCCUPANCY_BLOCK``-texel blocks where any channel is non-zero."""
+    b = OCCUPANCY_BLOCK
+    h, w = nir.shape
+    px = np.ascontiguousarray(bgra).view(np.uint32).reshape(h, w)  # B, G, R, A as one word
+    nz = ((px != 0) | (nir != 0)).view(np.uint8)
+    # Maximum over each b x b block: dilate with the kernel anchored at its corner, subsample.
+    blocks = cv2.dilate(nz, np.ones((b, b), np.uint8), anchor=(0, 0))[::b, ::b]
+    return cv2.integral(np.ascontiguousarray(blocks), sdepth=cv2.CV_32S)
 
 
 def sample_area_mm2(rng: np.random.Generator, cls: str, stage: str) -> float:
@@ -460,6 +486,7 @@ def draw_plant(spec: PlantSpec, mm_per_px: float) -> PlantSprite:
                 a0_mm=a0 + x * res,
                 b0_mm=b0 + y * res,
                 radius_mm=lrad + 2.0,
+                occupancy=occupancy_integral(bgra, n_),
             )
         )
     layers.sort(key=lambda ly: ly.z_mm)

@@ -22,7 +22,7 @@ import numpy as np
 from cameras.frame import CameraPose, PlantTruth
 from sim.field import Field
 from sim.machine import VehiclePose
-from sim.plants import PlantSprite
+from sim.plants import OCCUPANCY_BLOCK, PlantLayer, PlantSprite
 from sim.scenario import CameraLighting
 from unitconfig.camera import CameraModel
 
@@ -31,6 +31,14 @@ log = logging.getLogger(__name__)
 __all__ = ["GRID_PX", "CameraRenderer", "RenderedFrame"]
 
 GRID_PX = 8
+#: What one more remap-and-composite call sequence costs, in pixels' worth of its per-pixel work
+#: (about 30 us against 10 ns per pixel, one thread): plant regions are split into rectangles
+#: only where that skips more empty pixels than this.
+_RECT_COST_PX = 3000
+#: Texture-coordinate margin (texels) of the block culling: the fixed-point maps round to 1/32.
+_MAP_MARGIN = 0.05
+_K3 = np.ones((3, 3), np.uint8)
+_ZERO = cv2.BORDER_CONSTANT
 
 
 @dataclass(slots=True)
@@ -197,6 +205,62 @@ class CameraRenderer:
         )
         return RenderedFrame(image=bgr, nir=nir, label=label, plants=plants, pose=cpose)
 
+    def _layer_blocks(self, layer: PlantLayer, smap: np.ndarray, nbv: int, nbu: int) -> np.ndarray:
+        """Which ``GRID_PX`` image blocks of a layer's region sample a non-empty texel (bool).
+
+        ``smap`` holds the layer's texture coordinates at the region's grid points (one point of
+        border before, two after). A block's pixels interpolate the 3 x 3 grid points around
+        it, so their texture coordinates lie within those points' range; the block is empty
+        when every texel bilinear sampling can touch there (a margin for the fixed-point maps
+        included) lies in an empty block of the layer's occupancy image, or off the sprite.
+        """
+        lo = cv2.erode(smap, _K3)[1 : nbv + 1, 1 : nbu + 1]
+        hi = cv2.dilate(smap, _K3)[1 : nbv + 1, 1 : nbu + 1]
+        lo = np.floor(np.clip(lo, -1e6, 1e6) - _MAP_MARGIN).astype(np.int32)
+        hi = np.floor(np.clip(hi, -1e6, 1e6) + _MAP_MARGIN).astype(np.int32) + 1
+        occ = layer.occupancy
+        assert occ is not None
+        ny, nx = occ.shape[0] - 1, occ.shape[1] - 1
+        b = OCCUPANCY_BLOCK
+        x0 = np.maximum(lo[..., 0] // b, 0)
+        y0 = np.maximum(lo[..., 1] // b, 0)
+        x1 = np.minimum(hi[..., 0] // b, nx - 1)
+        y1 = np.minimum(hi[..., 1] // b, ny - 1)
+        empty = (x1 < x0) | (y1 < y0)
+        x0 = np.minimum(x0, nx - 1)
+        y0 = np.minimum(y0, ny - 1)
+        x1 = np.maximum(x1, 0) + 1
+        y1 = np.maximum(y1, 0) + 1
+        count = occ[y1, x1] - occ[y0, x1] - occ[y1, x0] + occ[y0, x0]
+        return (count > 0) & ~empty
+
+    @staticmethod
+    def _rects(blocks: np.ndarray) -> list[tuple[int, int, int, int]]:
+        """Cover the true blocks with few rectangles (block units ``r0, r1, c0, c1``, exclusive).
+
+        Rows of blocks are taken top to bottom and joined to the rectangle above while the
+        pixels this adds (resampled for nothing) cost less than one more call sequence.
+        """
+        rows = np.flatnonzero(blocks.any(axis=1))
+        if rows.size == 0:
+            return []
+        nbu = blocks.shape[1]
+        first = blocks[rows].argmax(axis=1)
+        last = nbu - blocks[rows, ::-1].argmax(axis=1)
+        out = []
+        r0, r1, c0, c1 = int(rows[0]), int(rows[0]) + 1, int(first[0]), int(last[0])
+        for r, f, la in zip(rows[1:].tolist(), first[1:].tolist(), last[1:].tolist(), strict=True):
+            nc0, nc1 = min(c0, f), max(c1, la)
+            joined = (r + 1 - r0) * (nc1 - nc0)
+            apart = (r1 - r0) * (c1 - c0) + (la - f)
+            if (joined - apart) * GRID_PX * GRID_PX <= _RECT_COST_PX:
+                r1, c0, c1 = r + 1, nc0, nc1
+            else:
+                out.append((r0, r1, c0, c1))
+                r0, r1, c0, c1 = r, r + 1, f, la
+        out.append((r0, r1, c0, c1))
+        return out
+
     def _draw_plants(
         self,
         img: np.ndarray,
@@ -210,28 +274,25 @@ class CameraRenderer:
         c = cam.position_mm
         rvec, tvec = cam.extrinsics
         kmat, dist = cam.camera_matrix, cam.dist_coeffs
+        axis = cam.rotation[:, 2]
         jobs = []
         for sp in sprites:
-            spec = sp.spec
-            base = sp.base_z_mm
-            ca, sa = 1.0, 0.0  # layers are drawn in field axes (see PlantLayer)
             for layer in sp.layers:
-                jobs.append((base + layer.z_mm, sp, layer, base, ca, sa))
+                jobs.append((sp.base_z_mm + layer.z_mm, sp, layer))
         jobs.sort(key=lambda j: (j[0], j[1].spec.plant_id))
         rois: dict[int, list[int]] = {}
         bases: dict[int, float] = {}
-        for z_abs, sp, layer, base, ca, sa in jobs:
+        ids: dict[int, np.ndarray] = {}
+        for z_abs, sp, layer in jobs:
             spec = sp.spec
             res = sp.mm_per_px
             lh, lw = layer.nir.shape
-            a = np.array([layer.a0_mm, layer.a0_mm + lw * res])
-            b = np.array([layer.b0_mm, layer.b0_mm + lh * res])
-            aa, bb = np.meshgrid(a, b)
-            aa, bb = aa.ravel(), bb.ravel()
-            corners = np.column_stack(
-                [spec.x_mm + aa * ca - bb * sa, spec.y_mm + aa * sa + bb * ca, np.full(4, z_abs)]
-            )
-            if np.any((corners - c) @ cam.rotation[:, 2] <= 1.0):
+            # Layers are drawn in field axes (see PlantLayer): corners of the layer's rectangle.
+            xa = spec.x_mm + layer.a0_mm
+            ya = spec.y_mm + layer.b0_mm
+            xb, yb = xa + lw * res, ya + lh * res
+            corners = np.array([[xa, ya, z_abs], [xb, ya, z_abs], [xa, yb, z_abs], [xb, yb, z_abs]])
+            if np.any((corners - c) @ axis <= 1.0):
                 continue
             uv, _ = cv2.projectPoints(corners.reshape(-1, 1, 3), rvec, tvec, kmat, dist)
             uv = uv.reshape(-1, 2)
@@ -245,55 +306,73 @@ class CameraRenderer:
             gu1, gv1 = -(-u1 // g), -(-v1 // g)
             sub = rays[gv0 : gv1 + 2, gu0 : gu1 + 2]
             s = (z_abs - c[2]) / sub[..., 2]
-            px = c[0] + s * sub[..., 0] - spec.x_mm
-            py = c[1] + s * sub[..., 1] - spec.y_mm
-            la = px * ca + py * sa  # field -> plant-local
-            lb = -px * sa + py * ca
             smap = np.empty(sub.shape[:2] + (2,), np.float32)
-            smap[..., 0] = (la - layer.a0_mm) / res
-            smap[..., 1] = (lb - layer.b0_mm) / res
-            rw, rh = (gu1 - gu0) * g, (gv1 - gv0) * g
-            m1, m2 = self._upsample(smap, rw, rh)
-            spr = cv2.remap(layer.bgra, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-            # Clip the grid-aligned region to the image.
-            ru0, rv0 = gu0 * g, gv0 * g
-            ru1, rv1 = min(w, ru0 + rw), min(h, rv0 + rh)
-            spr = spr[: rv1 - rv0, : ru1 - ru0]
-            alp = cv2.extractChannel(spr, 3)
-            if cv2.countNonZero(alp) == 0:
+            smap[..., 0] = (c[0] + s * sub[..., 0] - spec.x_mm - layer.a0_mm) / res
+            smap[..., 1] = (c[1] + s * sub[..., 1] - spec.y_mm - layer.b0_mm) / res
+            nbv, nbu = gv1 - gv0, gu1 - gu0
+            blocks = self._layer_blocks(layer, smap, nbv, nbu)
+            # Remap the non-empty parts of the region; each is exactly what the remap of the
+            # whole region would give there (the grid map restricted to the points they use).
+            parts = []
+            alive = False
+            for br0, br1, bc0, bc1 in self._rects(blocks):
+                ru0, rv0 = (gu0 + bc0) * g, (gv0 + br0) * g
+                rw, rh = min(w, (gu0 + bc1) * g) - ru0, min(h, (gv0 + br1) * g) - rv0
+                m1, m2 = self._upsample(smap[br0 : br1 + 2, bc0 : bc1 + 2], rw, rh)
+                spr = cv2.remap(layer.bgra, m1, m2, cv2.INTER_LINEAR, borderMode=_ZERO)
+                alp = cv2.extractChannel(spr, 3)
+                if self.nir:  # the 4th channel of the frame is NIR: composite the layer's NIR
+                    nir = cv2.remap(layer.nir, m1, m2, cv2.INTER_LINEAR, borderMode=_ZERO)
+                    cv2.insertChannel(nir, spr, 3)
+                alive = alive or cv2.countNonZero(alp) > 0
+                parts.append((ru0, rv0, rw, rh, spr, alp))
+            if not alive:
                 continue
-            if self.nir:  # the 4th channel of the frame is NIR: composite the layer's NIR there
-                nir = cv2.remap(layer.nir, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-                spr = cv2.merge([*cv2.split(spr)[:3], nir[: rv1 - rv0, : ru1 - ru0]])
-            # dst = dst * (1 - alpha) + premultiplied layer
-            inv = cv2.bitwise_not(alp)
-            dst = img[rv0:rv1, ru0:ru1]
-            keep = cv2.multiply(dst, cv2.merge([inv, inv, inv, inv]), scale=1.0 / 255.0)
-            img[rv0:rv1, ru0:ru1] = cv2.add(keep, spr)
-            lab = label[rv0:rv1, ru0:ru1]
-            # (cv2.copyTo through a mask writes into the view in place, far faster than numpy's
-            # boolean assignment)
-            mask = cv2.threshold(alp, 127, 255, cv2.THRESH_BINARY)[1]
-            cv2.copyTo(np.full(mask.shape, spec.plant_id, np.int32), mask, lab)
-            box = rois.setdefault(spec.plant_id, [ru0, rv0, ru1, rv1])
+            pid = spec.plant_id
+            for ru0, rv0, rw, rh, spr, alp in parts:
+                # dst = dst * (1 - alpha) + premultiplied layer, in place in the frame
+                inv = cv2.bitwise_not(alp)
+                dst = img[rv0 : rv0 + rh, ru0 : ru0 + rw]
+                cv2.multiply(dst, cv2.merge([inv, inv, inv, inv]), dst=dst, scale=1.0 / 255.0)
+                cv2.add(dst, spr, dst=dst)
+                # (cv2.copyTo through a mask writes into the view in place, far faster than
+                # numpy's boolean assignment)
+                mask = cv2.threshold(alp, 127, 255, cv2.THRESH_BINARY)[1]
+                full = ids.get(pid)
+                if full is None or full.shape[0] < rh or full.shape[1] < rw:
+                    full = ids[pid] = np.full((max(rh, 64), max(rw, 64)), pid, np.int32)
+                cv2.copyTo(full[:rh, :rw], mask, label[rv0 : rv0 + rh, ru0 : ru0 + rw])
+            # The truth is measured over the union of the plant's layer regions (the same
+            # origin, so the same floating-point centroids, as measuring in any other box).
+            ru0, rv0 = gu0 * g, gv0 * g
+            ru1, rv1 = min(w, gu1 * g), min(h, gv1 * g)
+            box = rois.setdefault(pid, [ru0, rv0, ru1, rv1])
             box[0], box[1] = min(box[0], ru0), min(box[1], rv0)
             box[2], box[3] = max(box[2], ru1), max(box[3], rv1)
-            bases[spec.plant_id] = base
+            bases[pid] = sp.base_z_mm
         out = []
         by_id = {sp.spec.plant_id: sp for sp in sprites}
         for pid, (ru0, rv0, ru1, rv1) in rois.items():
             m = cv2.compare(label[rv0:rv1, ru0:ru1], pid, cv2.CMP_EQ)
-            mom = cv2.moments(m, binaryImage=True)
-            area = int(round(mom["m00"]))
+            # Area, centroid and box from the mask's column and row sums (exact integers, as
+            # cv2.moments would give them, at a fraction of its cost).
+            cols = cv2.reduce(m, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
+            area = int(cols.sum())
             if area == 0:
                 continue
-            bx, by, bw, bh = cv2.boundingRect(m)
+            rows = cv2.reduce(m, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
+            m10 = float(np.dot(cols.astype(np.int64), np.arange(cols.size, dtype=np.int64)))
+            m01 = float(np.dot(rows.astype(np.int64), np.arange(rows.size, dtype=np.int64)))
+            cnz, rnz = np.flatnonzero(cols), np.flatnonzero(rows)
+            bx, bx1 = int(cnz[0]), int(cnz[-1]) + 1
+            by, by1 = int(rnz[0]), int(rnz[-1]) + 1
+            m00 = float(area)
             sp = by_id[pid]
             spec = sp.spec
             stem = np.array([[spec.x_mm, spec.y_mm, bases[pid]]])
             st_uv, _ = cv2.projectPoints(stem.reshape(-1, 1, 3), rvec, tvec, kmat, dist)
             st_uv = st_uv.reshape(2)
-            depth = float((stem[0] - c) @ cam.rotation[:, 2])
+            depth = float((stem[0] - c) @ axis)
             z_mid = np.mean([ly.z_mm for ly in sp.layers]) if sp.layers else 0.0
             depth_c = max(1.0, depth - z_mid)
             expected = sp.area_mm2 * cam.fx_px * cam.fy_px / (depth_c * depth_c)
@@ -303,8 +382,8 @@ class CameraRenderer:
                     cls=spec.cls,
                     species=spec.species,
                     stage=spec.stage,
-                    centroid_px=(mom["m10"] / mom["m00"] + ru0, mom["m01"] / mom["m00"] + rv0),
-                    box_px=(bx + ru0, by + rv0, bx + bw + ru0, by + bh + rv0),
+                    centroid_px=(m10 / m00 + ru0, m01 / m00 + rv0),
+                    box_px=(bx + ru0, by + rv0, bx1 + ru0, by1 + rv0),
                     area_px=area,
                     visible=float(min(1.0, area / max(1.0, expected))),
                     stem_px=(float(st_uv[0]), float(st_uv[1])),
