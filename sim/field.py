@@ -160,10 +160,13 @@ class Field:
                 self._height_rasters.popitem(last=False)
         mx = ((y - (self.y_min_mm - _H_MARGIN_MM)) / _H_STEP_MM).astype(np.float32)
         my = ((x - k * self.tile_mm) / _H_STEP_MM).astype(np.float32)
+        # 2-D point sets (the renderer's ray grid) are looked up as they are: one row of the
+        # map per grid row, not per point (the same values, far less per-row overhead).
+        shape = x.shape if x.ndim == 2 else (-1, 1)
         out = cv2.remap(
             ras,
-            mx.reshape(-1, 1),
-            my.reshape(-1, 1),
+            mx.reshape(shape),
+            my.reshape(shape),
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
         )

@@ -85,9 +85,10 @@ class PlantLayer:
     a0_mm: float
     b0_mm: float
     radius_mm: float  # farthest leaf point from the stem in this layer
-    #: Integral image (int32, ``(ceil(H/b) + 1) x (ceil(W/b) + 1)``, b = ``OCCUPANCY_BLOCK``) of
-    #: the blocks of b x b texels where any channel is non-zero: the renderer skips the image
-    #: blocks that sample only empty texels (their composite would change nothing).
+    #: Integral image (int32, ``(ceil(H/b) + 3) x (ceil(W/b) + 3)``, b = ``OCCUPANCY_BLOCK``) of
+    #: the blocks of b x b texels where any channel is non-zero, with one empty block of border
+    #: all round: the renderer skips the image blocks that sample only empty texels (their
+    #: composite would change nothing).
     occupancy: np.ndarray | None = None
 
     @property
@@ -131,7 +132,10 @@ def occupancy_integral(bgra: np.ndarray, nir: np.ndarray) -> np.ndarray:
     nz = ((px != 0) | (nir != 0)).view(np.uint8)
     # Maximum over each b x b block: dilate with the kernel anchored at its corner, subsample.
     blocks = cv2.dilate(nz, np.ones((b, b), np.uint8), anchor=(0, 0))[::b, ::b]
-    return cv2.integral(np.ascontiguousarray(blocks), sdepth=cv2.CV_32S)
+    # One empty block of border all round: block ranges clamped into it count nothing.
+    return cv2.integral(
+        cv2.copyMakeBorder(blocks, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0), sdepth=cv2.CV_32S
+    )
 
 
 def sample_area_mm2(rng: np.random.Generator, cls: str, stage: str) -> float:

@@ -37,8 +37,12 @@ GRID_PX = 8
 _RECT_COST_PX = 3000
 #: Texture-coordinate margin (texels) of the block culling: the fixed-point maps round to 1/32.
 _MAP_MARGIN = 0.05
+#: Plant regions smaller than this (pixels) are drawn whole, without the block culling.
+_CULL_MIN_PX = 16384
 _K3 = np.ones((3, 3), np.uint8)
+_REACH = np.float32(1.0 - (1.0 - 3.5 / GRID_PX) ** 2)
 _ZERO = cv2.BORDER_CONSTANT
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-10)
 
 
 @dataclass(slots=True)
@@ -101,9 +105,55 @@ class CameraRenderer:
         self.noise_neg = np.clip(-bank, 0, 255).astype(np.uint8)
         self.offset = float(lighting.offset)
         self.noise_rng = np.random.default_rng(seed + 1)
+        # Viewing rays through the image border (camera frame, distortion removed), for the
+        # footprint: the pixels of CameraModel.ground_footprint(steps=4), undistorted once.
+        t = np.linspace(0.0, 1.0, 4, endpoint=False)
+        bw, bh = w - 1, h - 1
+        border = np.concatenate(
+            [
+                np.column_stack([t * bw, np.zeros_like(t)]),
+                np.column_stack([np.full_like(t, bw), t * bh]),
+                np.column_stack([bw - t * bw, np.full_like(t, bh)]),
+                np.column_stack([np.zeros_like(t), bh - t * bh]),
+            ]
+        )
+        bn = cv2.undistortPoints(
+            border.reshape(-1, 1, 2),
+            model.camera_matrix,
+            model.dist_coeffs,
+            R=None,
+            P=None,
+            criteria=_UNDISTORT_CRITERIA,
+        ).reshape(-1, 2)
+        self._border_rays = np.column_stack([bn, np.ones(len(bn))])
+        self._pose: VehiclePose | None = None
+        self._cam: CameraModel | None = None
+        self._rays: np.ndarray | None = None
 
     def pose_in_field(self, pose: VehiclePose) -> CameraModel:
-        return self.model.in_frame(pose.rotation, pose.translation)
+        """The camera in the field frame at ``pose`` (the last one is kept: the world asks for
+        the visible plants and then renders, both at the same pose)."""
+        if pose != self._pose or self._cam is None:
+            self._cam = self.model.in_frame(pose.rotation, pose.translation)
+            self._rays = None
+            self._pose = pose
+        return self._cam
+
+    def _field_rays(self, pose: VehiclePose) -> tuple[CameraModel, np.ndarray]:
+        cam = self.pose_in_field(pose)
+        if self._rays is None:
+            self._rays = self.rays_cam @ cam.rotation.T  # field-frame rays on the grid
+        return cam, self._rays
+
+    def footprint(self, cam: CameraModel) -> np.ndarray:
+        """``cam.ground_footprint(0.0, steps=4)`` (16x3, mm) from the rays kept at start."""
+        d = self._border_rays @ cam.rotation.T
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        z = np.zeros(len(d))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (z - cam.position_mm[2]) / d[:, 2]
+        s = np.where(s > 0, s, np.nan)
+        return cam.position_mm + s[:, None] * d
 
     def _ground_points(self, cam: CameraModel, rays: np.ndarray) -> np.ndarray:
         c = cam.position_mm
@@ -164,8 +214,7 @@ class CameraRenderer:
     ) -> RenderedFrame:
         model = self.model
         w, h = model.width_px, model.height_px
-        cam = self.pose_in_field(pose)
-        rays = self.rays_cam @ cam.rotation.T  # field-frame rays on the grid
+        cam, rays = self._field_rays(pose)
         k, gmap = self._grid_map(cam, rays)
         fld = self.field
         tex = fld.window(k)
@@ -181,12 +230,12 @@ class CameraRenderer:
             img = cv2.blur(img, (1, n))
         if not self.nir:  # RGB camera: the NIR channel is dropped before the photometry
             img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
-        ch = img.shape[2]
-        img = cv2.multiply(img, self.gain_map[:, :, :ch], scale=1.0 / 128.0)
+        # Gain, then noise and offset: in place (img is this frame's own buffer).
+        cv2.multiply(img, self.gain_map, dst=img, scale=1.0 / 128.0)
         r0 = int(self.noise_rng.integers(0, 64))
         c0 = int(self.noise_rng.integers(0, 64))
-        img = cv2.subtract(img, self.noise_neg[r0 : r0 + h, c0 : c0 + w])
-        img = cv2.add(img, self.noise_pos[r0 : r0 + h, c0 : c0 + w])
+        cv2.subtract(img, self.noise_neg[r0 : r0 + h, c0 : c0 + w], dst=img)
+        cv2.add(img, self.noise_pos[r0 : r0 + h, c0 : c0 + w], dst=img)
         if self.nir:
             bgr = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
             nir = cv2.extractChannel(img, 3)
@@ -214,25 +263,35 @@ class CameraRenderer:
         when every texel bilinear sampling can touch there (a margin for the fixed-point maps
         included) lies in an empty block of the layer's occupancy image, or off the sprite.
         """
-        lo = cv2.erode(smap, _K3)[1 : nbv + 1, 1 : nbu + 1]
-        hi = cv2.dilate(smap, _K3)[1 : nbv + 1, 1 : nbu + 1]
-        lo = np.floor(np.clip(lo, -1e6, 1e6) - _MAP_MARGIN).astype(np.int32)
-        hi = np.floor(np.clip(hi, -1e6, 1e6) + _MAP_MARGIN).astype(np.int32) + 1
+        if not np.isfinite(smap).all():
+            return np.ones((nbv, nbu), bool)
         occ = layer.occupancy
         assert occ is not None
-        ny, nx = occ.shape[0] - 1, occ.shape[1] - 1
-        b = OCCUPANCY_BLOCK
-        x0 = np.maximum(lo[..., 0] // b, 0)
-        y0 = np.maximum(lo[..., 1] // b, 0)
-        x1 = np.minimum(hi[..., 0] // b, nx - 1)
-        y1 = np.minimum(hi[..., 1] // b, ny - 1)
-        empty = (x1 < x0) | (y1 < y0)
-        x0 = np.minimum(x0, nx - 1)
-        y0 = np.minimum(y0, ny - 1)
-        x1 = np.maximum(x1, 0) + 1
-        y1 = np.maximum(y1, 0) + 1
-        count = occ[y1, x1] - occ[y0, x1] - occ[y1, x0] + occ[y0, x0]
-        return (count > 0) & ~empty
+        # Block indices in the occupancy image with its empty border (index 0 and the last):
+        # ranges off the sprite are clamped into the border and count nothing.
+        lim = np.array([occ.shape[1] - 2, occ.shape[0] - 2], np.float32)
+        q = np.float32(1.0 / OCCUPANCY_BLOCK)
+        # A block's pixels lie within 0.4375 grid steps of the grid point at its centre, so
+        # their coordinates are the centre's plus at most 1 - (1 - 0.4375)^2 of the way to the
+        # extremes of the 3 x 3 points around it (bilinear weights).
+        mid = smap[1 : nbv + 1, 1 : nbu + 1]
+        lo = mid + _REACH * (cv2.erode(smap, _K3)[1 : nbv + 1, 1 : nbu + 1] - mid)
+        hi = mid + _REACH * (cv2.dilate(smap, _K3)[1 : nbv + 1, 1 : nbu + 1] - mid)
+        lo = np.floor((lo - _MAP_MARGIN) * q) + 1  # block of the lowest texel touched
+        hi = np.floor((hi + (1 + _MAP_MARGIN)) * q) + 2  # one past the block of the highest
+        np.maximum(lo, 0, out=lo)
+        np.minimum(lo, lim, out=lo)
+        np.maximum(hi, 1, out=hi)
+        np.minimum(hi, lim + 1, out=hi)
+        # Flat indices of the four integral-image corners of each block's range, one gather.
+        stride = np.array([1.0, occ.shape[1]], np.float32)
+        lo *= stride
+        hi *= stride
+        x0, y0 = lo[..., 0], lo[..., 1]
+        x1, y1 = hi[..., 0], hi[..., 1]
+        idx = np.stack([y1 + x1, y0 + x0, y0 + x1, y1 + x0]).astype(np.intp)
+        v = occ.ravel()[idx]
+        return (v[0] + v[1] - v[2] - v[3]) > 0
 
     @staticmethod
     def _rects(blocks: np.ndarray) -> list[tuple[int, int, int, int]]:
@@ -241,12 +300,13 @@ class CameraRenderer:
         Rows of blocks are taken top to bottom and joined to the rectangle above while the
         pixels this adds (resampled for nothing) cost less than one more call sequence.
         """
-        rows = np.flatnonzero(blocks.any(axis=1))
+        b8 = blocks.view(np.uint8)
+        rows = np.flatnonzero(cv2.reduce(b8, 1, cv2.REDUCE_MAX))
         if rows.size == 0:
             return []
         nbu = blocks.shape[1]
-        first = blocks[rows].argmax(axis=1)
-        last = nbu - blocks[rows, ::-1].argmax(axis=1)
+        first = b8[rows].argmax(axis=1)
+        last = nbu - b8[rows, ::-1].argmax(axis=1)
         out = []
         r0, r1, c0, c1 = int(rows[0]), int(rows[0]) + 1, int(first[0]), int(last[0])
         for r, f, la in zip(rows[1:].tolist(), first[1:].tolist(), last[1:].tolist(), strict=True):
@@ -310,12 +370,15 @@ class CameraRenderer:
             smap[..., 0] = (c[0] + s * sub[..., 0] - spec.x_mm - layer.a0_mm) / res
             smap[..., 1] = (c[1] + s * sub[..., 1] - spec.y_mm - layer.b0_mm) / res
             nbv, nbu = gv1 - gv0, gu1 - gu0
-            blocks = self._layer_blocks(layer, smap, nbv, nbu)
+            if nbv * nbu * g * g < _CULL_MIN_PX:  # small: culling would cost more than it saves
+                rects = [(0, nbv, 0, nbu)]
+            else:
+                rects = self._rects(self._layer_blocks(layer, smap, nbv, nbu))
             # Remap the non-empty parts of the region; each is exactly what the remap of the
             # whole region would give there (the grid map restricted to the points they use).
             parts = []
             alive = False
-            for br0, br1, bc0, bc1 in self._rects(blocks):
+            for br0, br1, bc0, bc1 in rects:
                 ru0, rv0 = (gu0 + bc0) * g, (gv0 + br0) * g
                 rw, rh = min(w, (gu0 + bc1) * g) - ru0, min(h, (gv0 + br1) * g) - rv0
                 m1, m2 = self._upsample(smap[br0 : br1 + 2, bc0 : bc1 + 2], rw, rh)

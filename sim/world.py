@@ -216,8 +216,7 @@ class World:
         )
 
     def _visible_sprites(self, ren: CameraRenderer, pose: VehiclePose) -> list[PlantSprite]:
-        cam = ren.pose_in_field(pose)
-        fp = cam.ground_footprint(0.0, steps=4)
+        fp = ren.footprint(ren.pose_in_field(pose))  # = cam.ground_footprint(0.0, steps=4)
         x0, x1 = float(fp[:, 0].min()), float(fp[:, 0].max())
         y0, y1 = float(fp[:, 1].min()), float(fp[:, 1].max())
         out = []
