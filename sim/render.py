@@ -343,23 +343,31 @@ class CameraRenderer:
         rois: dict[int, list[int]] = {}
         bases: dict[int, float] = {}
         ids: dict[int, np.ndarray] = {}
-        for z_abs, sp, layer in jobs:
+        # Corners of every layer's rectangle (layers are drawn in field axes, see PlantLayer),
+        # projected in one call (each point is projected on its own: the same values).
+        corners = np.empty((len(jobs), 4, 3))
+        for i, (z_abs, sp, layer) in enumerate(jobs):
+            lh, lw = layer.nir.shape
+            xa, xb = layer.a0_mm, layer.a0_mm + lw * sp.mm_per_px
+            ya, yb = layer.b0_mm, layer.b0_mm + lh * sp.mm_per_px
+            x, y = sp.spec.x_mm, sp.spec.y_mm
+            corners[i, :, 0] = (x + xa, x + xb, x + xa, x + xb)
+            corners[i, :, 1] = (y + ya, y + ya, y + yb, y + yb)
+            corners[i, :, 2] = z_abs
+        if jobs:
+            front = ((corners - c) @ axis > 1.0).all(axis=1)
+            uvs, _ = cv2.projectPoints(corners.reshape(-1, 1, 3), rvec, tvec, kmat, dist)
+            uvs = uvs.reshape(len(jobs), 4, 2)
+        for i, (z_abs, sp, layer) in enumerate(jobs):
+            if not front[i]:
+                continue
             spec = sp.spec
             res = sp.mm_per_px
-            lh, lw = layer.nir.shape
-            # Layers are drawn in field axes (see PlantLayer): corners of the layer's rectangle.
-            xa = spec.x_mm + layer.a0_mm
-            ya = spec.y_mm + layer.b0_mm
-            xb, yb = xa + lw * res, ya + lh * res
-            corners = np.array([[xa, ya, z_abs], [xb, ya, z_abs], [xa, yb, z_abs], [xb, yb, z_abs]])
-            if np.any((corners - c) @ axis <= 1.0):
-                continue
-            uv, _ = cv2.projectPoints(corners.reshape(-1, 1, 3), rvec, tvec, kmat, dist)
-            uv = uv.reshape(-1, 2)
-            u0 = max(0, int(math.floor(uv[:, 0].min())) - 2)
-            v0 = max(0, int(math.floor(uv[:, 1].min())) - 2)
-            u1 = min(w, int(math.ceil(uv[:, 0].max())) + 3)
-            v1 = min(h, int(math.ceil(uv[:, 1].max())) + 3)
+            us, vs = uvs[i, :, 0].tolist(), uvs[i, :, 1].tolist()
+            u0 = max(0, int(math.floor(min(us))) - 2)
+            v0 = max(0, int(math.floor(min(vs))) - 2)
+            u1 = min(w, int(math.ceil(max(us))) + 3)
+            v1 = min(h, int(math.ceil(max(vs))) + 3)
             if u1 <= u0 or v1 <= v0:
                 continue
             gu0, gv0 = u0 // g, v0 // g
@@ -413,8 +421,8 @@ class CameraRenderer:
             box[0], box[1] = min(box[0], ru0), min(box[1], rv0)
             box[2], box[3] = max(box[2], ru1), max(box[3], rv1)
             bases[pid] = sp.base_z_mm
-        out = []
         by_id = {sp.spec.plant_id: sp for sp in sprites}
+        seen = []
         for pid, (ru0, rv0, ru1, rv1) in rois.items():
             m = cv2.compare(label[rv0:rv1, ru0:ru1], pid, cv2.CMP_EQ)
             # Area, centroid and box from the mask's column and row sums (exact integers, as
@@ -427,15 +435,22 @@ class CameraRenderer:
             m10 = float(np.dot(cols.astype(np.int64), np.arange(cols.size, dtype=np.int64)))
             m01 = float(np.dot(rows.astype(np.int64), np.arange(rows.size, dtype=np.int64)))
             cnz, rnz = np.flatnonzero(cols), np.flatnonzero(rows)
-            bx, bx1 = int(cnz[0]), int(cnz[-1]) + 1
-            by, by1 = int(rnz[0]), int(rnz[-1]) + 1
-            m00 = float(area)
+            box = (
+                int(cnz[0]) + ru0,
+                int(rnz[0]) + rv0,
+                int(cnz[-1]) + 1 + ru0,
+                int(rnz[-1]) + 1 + rv0,
+            )
+            seen.append((pid, area, (m10 / area + ru0, m01 / area + rv0), box))
+        stems = np.array([[by_id[p].spec.x_mm, by_id[p].spec.y_mm, bases[p]] for p, *_ in seen])
+        if seen:
+            st_uv, _ = cv2.projectPoints(stems.reshape(-1, 1, 3), rvec, tvec, kmat, dist)
+            st_uv = st_uv.reshape(-1, 2)
+        out = []
+        for i, (pid, area, centroid, box) in enumerate(seen):
             sp = by_id[pid]
             spec = sp.spec
-            stem = np.array([[spec.x_mm, spec.y_mm, bases[pid]]])
-            st_uv, _ = cv2.projectPoints(stem.reshape(-1, 1, 3), rvec, tvec, kmat, dist)
-            st_uv = st_uv.reshape(2)
-            depth = float((stem[0] - c) @ axis)
+            depth = float((stems[i] - c) @ axis)
             z_mid = np.mean([ly.z_mm for ly in sp.layers]) if sp.layers else 0.0
             depth_c = max(1.0, depth - z_mid)
             expected = sp.area_mm2 * cam.fx_px * cam.fy_px / (depth_c * depth_c)
@@ -445,11 +460,11 @@ class CameraRenderer:
                     cls=spec.cls,
                     species=spec.species,
                     stage=spec.stage,
-                    centroid_px=(m10 / m00 + ru0, m01 / m00 + rv0),
-                    box_px=(bx + ru0, by + rv0, bx1 + ru0, by1 + rv0),
+                    centroid_px=centroid,
+                    box_px=box,
                     area_px=area,
                     visible=float(min(1.0, area / max(1.0, expected))),
-                    stem_px=(float(st_uv[0]), float(st_uv[1])),
+                    stem_px=(float(st_uv[i, 0]), float(st_uv[i, 1])),
                     field_xy_mm=(spec.x_mm, spec.y_mm),
                     area_mm2=sp.area_mm2,
                     height_mm=spec.height_mm,
