@@ -14,6 +14,7 @@ import heapq
 import logging
 import math
 import time
+from collections import OrderedDict
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
@@ -32,7 +33,10 @@ log = logging.getLogger(__name__)
 
 __all__ = ["World"]
 
-_SPRITE_BUDGET_BYTES = 160 * 1024 * 1024
+#: Memory for plant sprites. It must hold every plant the three cameras see together (mature
+#: crops are 5-15 MiB each at full resolution, about 30 are in view): below that the sprites
+#: of one camera are dropped for another and drawn again every frame.
+_SPRITE_BUDGET_BYTES = 320 * 1024 * 1024
 
 
 @dataclass(slots=True)
@@ -103,7 +107,7 @@ class World:
             self._cams[c.id] = _Cam(
                 c, ren, 1.0 / rate, self.sim.camera_phase_ms.get(c.id, 0.0) / 1000.0
             )
-        self._sprites: dict[int, PlantSprite] = {}
+        self._sprites: OrderedDict[int, PlantSprite] = OrderedDict()  # least recently used first
         self._centres: dict[int, tuple[float, float]] = {}
         self._sprite_bytes = 0
         self.frames_rendered = 0
@@ -234,7 +238,9 @@ class World:
 
     def sprite(self, spec: PlantSpec) -> PlantSprite:
         sp = self._sprites.get(spec.plant_id)
-        if sp is None:
+        if sp is not None:
+            self._sprites.move_to_end(spec.plant_id)
+        else:
             sp = draw_plant(spec, self.field.mm_per_px)
             sp = replace(sp, base_z_mm=float(self.field.height_mm(spec.x_mm, spec.y_mm)))
             self._sprites[spec.plant_id] = sp
@@ -251,13 +257,12 @@ class World:
         return c
 
     def _drop_behind(self, pose: VehiclePose) -> None:
-        """Forget plants behind the last camera (and, over budget, the oldest ones)."""
+        """Forget plants behind the last camera (and, over budget, the least recently seen)."""
         rear = min(c.cfg.x_mm for c in self._cams.values()) + pose.x_mm - 400.0
         for pid in [p for p, s in self._sprites.items() if s.spec.x_mm + s.radius_mm < rear]:
             self._sprite_bytes -= self._sprites.pop(pid).nbytes
         while self._sprite_bytes > _SPRITE_BUDGET_BYTES and self._sprites:
-            pid = min(self._sprites, key=lambda p: self._sprites[p].spec.x_mm)
-            self._sprite_bytes -= self._sprites.pop(pid).nbytes
+            self._sprite_bytes -= self._sprites.popitem(last=False)[1].nbytes
 
     # ------------------------------------------------------------------ truth helpers
     def pose(self, t_s: float) -> VehiclePose:
