@@ -77,7 +77,7 @@ def _stage_costs(scale: float = 1.0, n: int = 90, **kw) -> dict[str, float]:
     """Where a frame's time goes: ms per frame of each rendering stage (3 cameras in turn).
 
     The stages of ``CameraRenderer.render`` timed one by one on the same frames: ``world``
-    (pose, visible plants, sprites), ``texture`` (ground tiles generated as the unit advances,
+    (pose, visible plants, sprites drawn and dropped), ``texture`` (ground tiles generated as the unit advances,
     amortised), ``ground_map`` (rays to the terrain on the grid, upsampled
     to fixed-point maps), ``ground_remap`` (the one ``cv2.remap`` of the ground), ``plants``
     (every layer's remap and composite, truth), ``photometry`` (blur, colour, gain, vignetting,
@@ -130,7 +130,9 @@ def _stage_costs(scale: float = 1.0, n: int = 90, **kw) -> dict[str, float]:
         t4 = time.process_time()
         ren.render(pose, 0, sprites)
         t5 = time.process_time()
-        acc["world"] += t1 - t0
+        world._drop_behind(pose)  # as render_frame does: plants behind, sprite budget
+        t6 = time.process_time()
+        acc["world"] += (t1 - t0) + (t6 - t5)
         acc["ground_map"] += (t1b - t1) + (t2 - t1c)
         acc["texture"] += t1c - t1b
         acc["ground_remap"] += t3 - t2
@@ -332,19 +334,32 @@ def main() -> list[dict]:
             }
         )
     st = _stage_costs()
-    frame_ms = st["frame"]
-    out.append(
-        {
-            "name": "sim frame time by stage, full resolution, 4-leaf, 1 thread",
-            "value": round(frame_ms, 2),
-            "unit": "CPU ms/frame",
-            "command": COMMAND,
-            "note": ", ".join(
-                f"{k} {st[k]:.2f} ms ({100 * st[k] / frame_ms:.0f} %)"
-                for k in ("world", "texture", "ground_map", "ground_remap", "plants", "photometry")
-            ),
-        }
-    )
+    for label, kw in (
+        ("4-leaf", {}),
+        ("bare soil", {"weed_density_per_m2": 0.0, "crop_missing_prob": 1.0}),
+        ("mature", {"stage": "mature"}),
+    ):
+        sk = st if not kw else _stage_costs(**kw)
+        frame_ms = sk["frame"]
+        out.append(
+            {
+                "name": f"sim frame time by stage, full resolution, {label}, 1 thread",
+                "value": round(frame_ms, 2),
+                "unit": "CPU ms/frame",
+                "command": COMMAND,
+                "note": ", ".join(
+                    f"{k} {sk[k]:.2f} ms ({100 * sk[k] / frame_ms:.0f} %)"
+                    for k in (
+                        "world",
+                        "texture",
+                        "ground_map",
+                        "ground_remap",
+                        "plants",
+                        "photometry",
+                    )
+                ),
+            }
+        )
     floor = st["ground_remap"]
     out.append(
         {
