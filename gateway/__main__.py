@@ -7,6 +7,7 @@ import argparse
 import asyncio
 import dataclasses
 import logging
+import selectors
 import sys
 
 import zenoh
@@ -29,9 +30,18 @@ async def _run(config: GatewayConfig) -> None:
         await Gateway(config, session).run()
 
 
+def _loop() -> asyncio.AbstractEventLoop:
+    """An event loop whose timers are exact below a millisecond: the sender paces its writes
+    and polls to the PLC's scan (1 ms); epoll rounds every timeout up to whole milliseconds,
+    select() does not. The gateway has a handful of file descriptors (Zenoh runs its own
+    threads), far below select()'s limit."""
+    return asyncio.SelectorEventLoop(selectors.SelectSelector())
+
+
 def main(config: GatewayConfig) -> int:
     try:
-        asyncio.run(_run(config))
+        with asyncio.Runner(loop_factory=_loop) as runner:
+            runner.run(_run(config))
     except KeyboardInterrupt:
         logger.info("stopped")
     return 0

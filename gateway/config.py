@@ -44,6 +44,20 @@ class GatewaySection(BaseModel):
         description="FC23: each batch's write carries the read of the previous batch's result "
         "(at most 11 records a batch); false: FC16 write, then FC3 polls",
     )
+    scan_period_ms: float | None = Field(
+        default=None,
+        gt=0,
+        description="the PLC task's interval that runs the mailbox; default: the fastest TASK "
+        "of the PLC program's CONFIGURATION (1 ms in plc/st_src). The sender writes at most one "
+        "batch per scan and polls for results only when a scan can have applied them",
+    )
+    pace_writes: bool = Field(
+        default=True,
+        description="with pipeline: write a batch only once the PLC has consumed the previous "
+        "one (one scan period after its write was answered), never over it; false: write as "
+        "soon as targets wait, a batch the PLC had not yet consumed is overwritten and its "
+        "records go again",
+    )
     fire_margin_ms: float = Field(default=2.0, ge=0, description="closer than this = expired")
     backoff_min_ms: float = Field(default=20.0, gt=0)
     backoff_max_ms: float = Field(default=2000.0, gt=0)

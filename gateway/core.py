@@ -180,6 +180,20 @@ class Gateway:
             if self._pipeline
             else MBX_MAX_RECORDS
         )
+        # pacing (see _sender_loop): the PLC applies its mailbox once per scan of the task
+        scan_us = g.scan_period_ms * 1000.0 if g.scan_period_ms else self.map.scan_period_us
+        self.scan_period_s = (scan_us or 1000.0) / 1e6
+        # A write answered at t landed before t; the PLC's scans start one period apart, so a
+        # scan has started (and consumed that batch) by t + one period; the margin is for a
+        # scan that starts late. Polls: the first when the result is as good as there, then
+        # four a period.
+        self._spacing_s = self.scan_period_s * 1.05 + 50e-6
+        self._pace_writes = g.pace_writes
+        self._first_poll_s = (
+            self._spacing_s if g.pace_writes and self._pipeline else self.scan_period_s * 0.5
+        )
+        self._poll_every_s = self.scan_period_s * 0.25
+        self._t_polled = 0.0
         self._link_down = asyncio.Event()
         self.session_id = random.randint(1, 65535)
         self.epoch = 0  # +1 at every detected PLC restart
@@ -626,10 +640,18 @@ class Gateway:
                     self.counters.batch_retries += 1
                     await self._write_batch(w)
                     continue
-                est = self.clock.estimate()
+                now = time.monotonic()
+                # the pending batch is consumed once a scan has started after its write: a
+                # write before that would overwrite it (the PLC reads its mailbox once a scan)
+                consumed = (
+                    self._pending is None
+                    or not self._pace_writes
+                    or now >= self._pending.t_written + self._spacing_s
+                )
+                may_write = self._pending is None or (self._pipeline and consumed)
                 batch: list[BatchEntry] = []
-                may_write = self._pipeline or self._pending is None
                 if (self.queue or self._resend) and may_write:
+                    est = self.clock.estimate()
                     if not est.valid or self.plc_mode != MODE_AUTO:
                         # nothing would be accepted: targets wait (CANCELs need no clock, no AUTO)
                         self._expire_waiting(
@@ -655,11 +677,33 @@ class Gateway:
                 if batch:
                     await self._write_batch(self._new_batch(batch))
                 elif self._pending is not None:
+                    # poll when the result can be there (a scan after the write), not before:
+                    # every early poll costs the PLC a request
+                    t_safe = self._pending.t_written + self._spacing_s
+                    if self._pipeline and self._pace_writes and (self.queue or self._resend):
+                        if now < t_safe:  # the next write carries the read: wait for it
+                            await self._sleep_or_wake(t_safe - now)
+                            continue
+                    t_poll = max(
+                        self._pending.t_written + self._first_poll_s,
+                        self._t_polled + self._poll_every_s,
+                    )
+                    if now < t_poll:
+                        await self._sleep_or_wake(t_poll - now)
+                        continue
+                    self._t_polled = time.monotonic()
                     await self._poll_pending()
                 elif self.queue or self._resend:
                     await asyncio.sleep(0.02)  # the scans above are O(queue): not too often
             except LinkError as exc:
                 self._link_failed(exc)
+
+    async def _sleep_or_wake(self, delay_s: float) -> None:
+        """Wait ``delay_s`` or until new work arrives. Sub-millisecond delays are exact only on
+        a loop whose selector is (``python -m gateway`` runs on ``selectors.SelectSelector``;
+        epoll rounds timeouts up to whole milliseconds)."""
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._wake_sender.wait(), delay_s)
 
     def _busy_batch(self) -> _Batch | None:
         return self._unanswered or self._pending
@@ -702,6 +746,7 @@ class Gateway:
             return
         lo, count = self._result_block
         regs = await self.link.write_read(addr, w.words, lo, count)
+        t_answer = time.monotonic()  # the batch landed before this (pacing counts from here)
         self._unanswered = None
         view = RegisterView(self.map, {lo: regs})
         if self._result_view_restart(view, w.epoch):
@@ -724,7 +769,7 @@ class Gateway:
             self._resolve(w, res[2 : 2 + len(w.entries)])
         else:
             self._pending = w
-            w.t_written = time.monotonic()
+            w.t_written = t_answer
 
     async def _poll_pending(self) -> None:
         """Read MbxResult until the pending batch's sequence shows; write it again on timeout."""

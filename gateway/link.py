@@ -54,68 +54,111 @@ class ModbusTarget:
         return cls(kind="tcp", host=host, port=int(port), **kw)  # type: ignore[arg-type]
 
 
+class _TcpProtocol(asyncio.Protocol):
+    """The socket side of :class:`_TcpMaster`: collects bytes, completes the waiting future
+    with the first whole answer (MBAP length), reports a lost connection to it."""
+
+    def __init__(self) -> None:
+        self.transport: asyncio.Transport | None = None
+        self.buf = b""
+        self.waiter: asyncio.Future[bytes] | None = None
+        self.closed = False
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def data_received(self, data: bytes) -> None:
+        buf = self.buf + data if self.buf else data
+        if len(buf) >= 6:
+            need = 6 + (buf[4] << 8 | buf[5])
+            if len(buf) >= need:
+                frame, buf = buf[:need], buf[need:]
+                w = self.waiter
+                if w is not None and not w.done():
+                    w.set_result(frame)
+                # else: an answer nobody waits for (its request timed out): the master closes
+        self.buf = buf
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self.closed = True
+        w = self.waiter
+        if w is not None and not w.done():
+            w.set_exception(OSError("connection closed by the PLC"))
+
+
 class _TcpMaster:
     """A lean Modbus TCP master: one request at a time, transaction ids checked.
 
     pymodbus' client spends about 170 us of CPU per request (transaction manager, PDU classes,
-    framer); the gateway's requests are few kinds of fixed shape, framed here in ~20 us. Any
-    failure (timeout, exception answer, a wrong transaction id, a cancel mid-request) closes the
-    connection, so a late answer can never be taken for the next request's.
+    framer) and asyncio's streams still about 130 us (two ``readexactly``, a timeout context);
+    this master writes the frame and awaits one future that the protocol completes with the
+    whole answer: about 40 us. Any failure (timeout, exception answer, a wrong transaction id,
+    a cancel mid-request) closes the connection, so a late answer can never be taken for the
+    next request's.
     """
 
     def __init__(self, host: str, port: int, timeout_s: float) -> None:
         self.host, self.port, self.timeout_s = host, port, timeout_s
-        self._reader: asyncio.StreamReader | None = None
-        self._writer: asyncio.StreamWriter | None = None
+        self._proto: _TcpProtocol | None = None
         self._tid = 0
 
     @property
     def connected(self) -> bool:
-        return self._writer is not None and not self._writer.is_closing()
+        p = self._proto
+        return p is not None and not p.closed and p.transport is not None
 
     async def connect(self) -> bool:
+        loop = asyncio.get_running_loop()
         try:
             async with asyncio.timeout(self.timeout_s * 5):
-                self._reader, self._writer = await asyncio.open_connection(self.host, self.port)
+                _, self._proto = await loop.create_connection(_TcpProtocol, self.host, self.port)
         except (OSError, TimeoutError) as exc:
             logger.debug("connect %s:%d failed: %s", self.host, self.port, exc)
             return False
         return True
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-        self._reader = self._writer = None
+        p, self._proto = self._proto, None
+        if p is not None and p.transport is not None:
+            p.transport.close()
 
     async def request(self, device_id: int, pdu: bytes) -> bytes:
         """Send one PDU, return the answer's PDU (raises ModbusException, OSError, TimeoutError)."""
-        reader, writer = self._reader, self._writer
-        if reader is None or writer is None:
+        p = self._proto
+        if p is None or p.closed or p.transport is None:
             raise ModbusException("not connected")
         self._tid = self._tid % 65535 + 1
         tid = self._tid
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[bytes] = loop.create_future()
+        p.waiter = fut
+        timer = loop.call_later(self.timeout_s, _expire, fut)
         ok = False
         try:
-            writer.write(struct.pack(">HHHB", tid, 0, len(pdu) + 1, device_id) + pdu)
-            async with asyncio.timeout(self.timeout_s):
-                head = await reader.readexactly(7)
-                r_tid, r_pid, length = struct.unpack(">HHH", head[:6])
-                if length < 2 or length > 260:
-                    raise ModbusException(f"bad MBAP length {length}")
-                body = await reader.readexactly(length - 1)
+            p.transport.write(struct.pack(">HHHB", tid, 0, len(pdu) + 1, device_id) + pdu)
+            frame = await fut
+            r_tid, r_pid = struct.unpack_from(">HH", frame)
+            body = frame[7:]
             if r_tid != tid or r_pid != 0:
                 raise ModbusException(f"answer to transaction {r_tid}, expected {tid}")
+            if not body:
+                raise ModbusException("empty answer")
             if body[0] == pdu[0] | 0x80:
                 raise ModbusException(f"exception {body[1] if len(body) > 1 else '?'}")
             if body[0] != pdu[0]:
                 raise ModbusException(f"answer function code {body[0]}, expected {pdu[0]}")
             ok = True
             return body
-        except asyncio.IncompleteReadError as exc:
-            raise OSError("connection closed by the PLC") from exc
         finally:
+            timer.cancel()
+            p.waiter = None
             if not ok:
                 self.close()
+
+
+def _expire(fut: asyncio.Future[bytes]) -> None:
+    if not fut.done():
+        fut.set_exception(TimeoutError("no answer from the PLC"))
 
 
 def _registers(body: bytes, count: int) -> list[int]:

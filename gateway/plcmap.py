@@ -9,6 +9,7 @@ OpenPLC's map (plc/runtime/README.md): %QW n -> holding n, %MW n -> 1024+n, %MD 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -92,6 +93,8 @@ class PlcMap:
     source: str = ""
     coils: dict[str, tuple[int, int]] = field(default_factory=dict)
     """Output coils the status reports (CylinderValve, NozzleValve): name -> (address, count)."""
+    scan_period_us: int | None = None
+    """Interval of the PLC program's fastest task (from its CONFIGURATION), None if unknown."""
 
     def __getitem__(self, name: str) -> Reg:
         return self.regs[name]
@@ -137,7 +140,10 @@ class PlcMap:
         from plc.runtime import load  # the soft PLC's parser: the single source of addresses
 
         rt = load([str(p) for p in paths])
-        return cls.from_located(rt.located, source=", ".join(str(p) for p in paths))
+        pmap = cls.from_located(rt.located, source=", ".join(str(p) for p in paths))
+        return dataclasses.replace(
+            pmap, scan_period_us=min((t.interval_us for t in rt.tasks), default=None)
+        )
 
     def read_blocks(self, names: Sequence[str], max_gap: int = 16) -> list[tuple[int, int]]:
         """Coalesce the registers of ``names`` into FC3 reads of at most 125 registers."""

@@ -190,6 +190,9 @@ class FakeStats:
     fired: dict[int, int] = field(default_factory=dict)  # id -> times fired (all lives)
     batches_applied: int = 0
     results: list[tuple[int, int, int]] = field(default_factory=list)  # (id, op, code)
+    # every write of MbxRequest over TCP: (monotonic s received, monotonic s answered, sequence
+    # written, True when it overwrote a batch no scan had applied yet)
+    mailbox_writes: list[tuple[float, float, int, bool]] = field(default_factory=list)
 
 
 class FakePlc:
@@ -385,13 +388,17 @@ class FakePlc:
                 head = await reader.readexactly(7)
                 tid, _pid, length, uid = struct.unpack(">HHHB", head)
                 pdu = await reader.readexactly(length - 1)
+                t_rx = time.monotonic()
                 if self.answer_delay_s:
                     await asyncio.sleep(self.answer_delay_s)
+                mbx = self._mailbox_write(pdu)
                 resp = self._pdu(pdu)
                 if pdu[0] in (6, 16, 23) and self.lose_answers > 0:
                     self.lose_answers -= 1
                     continue
                 writer.write(struct.pack(">HHHB", tid, 0, len(resp) + 1, uid) + resp)
+                if mbx is not None:
+                    self.stats.mailbox_writes.append((t_rx, time.monotonic(), *mbx))
                 await writer.drain()
         except (asyncio.IncompleteReadError, ConnectionError, OSError, asyncio.CancelledError):
             pass
@@ -465,6 +472,18 @@ class FakePlc:
         out = bytes([frame[0]]) + resp
         if self._rtu_fd is not None:
             os.write(self._rtu_fd, out + crc16(out))
+
+    def _mailbox_write(self, pdu: bytes) -> tuple[int, bool] | None:
+        """(sequence, overwrites an unapplied batch) when ``pdu`` writes MbxRequest, else None."""
+        at = {16: 1, 23: 5}.get(pdu[0])
+        if at is None or len(pdu) < at + 2 + 5:
+            return None
+        (addr,) = struct.unpack(">H", pdu[at : at + 2])
+        if addr != self.map["MbxRequest"].address:
+            return None
+        (seq,) = struct.unpack(">H", pdu[at + 5 : at + 7] if pdu[0] == 23 else pdu[6:8])
+        held = self.get("MbxRequest", 0)
+        return seq, held not in (0, self.last_seq) and held != seq
 
     def _pdu(self, pdu: bytes) -> bytes:
         fc = pdu[0]

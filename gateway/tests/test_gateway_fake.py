@@ -453,6 +453,49 @@ def test_versions_arriving_while_a_batch_is_in_flight(
     run(body())
 
 
+def test_batches_are_paced_to_the_scan_and_nothing_is_lost(
+    zenoh_pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    """Targets arriving ten times faster than the PLC scans: the gateway batches them and writes
+    a batch over one the PLC has not applied only when a scan period has passed since that one's
+    write was answered (so only a late scan can cost a batch); every target is answered once."""
+    a, b = zenoh_pair
+    cycle_s = 0.02
+
+    async def body() -> None:
+        plc = FakePlc(cycle_s=cycle_s)
+        port = await plc.start()
+        unit = unique_unit()
+        fates = FateLog(b, unit)
+        ids = list(range(20_000, 20_060))
+        cfg = make_config(unit, port, scan_period_ms=cycle_s * 1000)
+        async with running_gateway(cfg, a, b, plc.map) as gw:
+            assert gw.scan_period_s == cycle_s
+            pub = b.declare_publisher(m.key_targets(unit))
+            t0 = time.monotonic_ns() + 5 * S
+            for k, tid in enumerate(ids):  # one every 2 ms, on 9 lanes of the three lists
+                msg = target(unit, tid, t0 + k * 40_000_000, seq=k, lane=k % 9)
+                pub.put(m.encode(msg.model_copy(update={"list": list(m.TargetList)[k % 3]})))
+                await asyncio.sleep(0.002)
+            await until(lambda: all(fates.of(i) for i in ids), 20, "every target answered")
+            pub.undeclare()
+        fates.close()
+        await plc.stop()
+        for tid in ids:
+            assert len(fates.of(tid)) == 1, (tid, fates.of(tid))
+            assert plc.stats.accepted.get(tid, 0) <= 1
+        writes = plc.stats.mailbox_writes
+        batches = {seq for _, _, seq, _ in writes}
+        assert len(batches) < len(ids) / 3  # batched, about one batch per scan
+        for (_, answered, _, _), (received, _, _, overwrote) in zip(
+            writes, writes[1:], strict=False
+        ):
+            if overwrote:  # only after a scan period: the scan was late, the gateway was not
+                assert received - answered >= cycle_s * 1.05, (received - answered, writes)
+
+    run(body())
+
+
 def test_stop_ends_run_even_before_it_started(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
