@@ -15,6 +15,7 @@ import zenoh
 from gateway.config import GatewayConfig, ZenohSettings
 from gateway.core import Gateway
 from gateway.link import ModbusTarget
+from plc.runtime.engine import quiet_gc
 
 logger = logging.getLogger(__name__)
 
@@ -27,7 +28,9 @@ async def _run(config: GatewayConfig) -> None:
             config.zenoh.listen,
             config.zenoh.connect,
         )
-        await Gateway(config, session).run()
+        gw = Gateway(config, session)
+        quiet_gc()  # no full GC pass of tens of ms in the middle of a batch
+        await gw.run()
 
 
 def _loop() -> asyncio.AbstractEventLoop:

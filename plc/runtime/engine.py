@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import gc
 import logging
 import math
 import re
@@ -105,6 +106,19 @@ class CycleStats:
 
     def __getitem__(self, key: str) -> float:
         return self.as_dict()[key]
+
+
+def quiet_gc() -> None:
+    """For a process that must answer within milliseconds (the soft PLC's wall-clock loop, the
+    gateway): the cyclic GC would walk every object made so far (the parsed and compiled
+    program, Zenoh, pydantic: a full pass took 40-65 ms) in the middle of a scan or a batch.
+    Freeze what exists (it lives as long as the process) and make full passes rare (after
+    10,000 second-generation passes instead of 10); objects are still freed by reference
+    counting at once, only reference cycles wait longer."""
+    gc.collect()
+    gc.freeze()
+    t0, t1, _ = gc.get_threshold()
+    gc.set_threshold(t0, t1, 10_000)
 
 
 @dataclass
@@ -461,6 +475,7 @@ class Runtime:
         ``wall_timer_slack_ns`` meanwhile (the kernel's default of 50 us makes every sleep
         wake ~60 us late; restored on return)."""
         self.clock = "wall"
+        quiet_gc()
         base_ns = self.base_interval_us * 1000
         spin_ns = self.wall_spin_us * 1000
         mono = time.monotonic_ns
