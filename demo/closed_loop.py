@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import math
 import os
 import signal
 import socket
@@ -32,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from gateway.config import actuator_timing_ms
 from unitconfig import UnitConfig
 
 log = logging.getLogger(__name__)
@@ -62,18 +62,6 @@ class DemoOptions:
     startup_timeout_s: float = 60.0
     detector: str = "model"  # "truth": the simulator's plant masks (a check of everything else)
     prerender: bool = True  # render the pass before it starts (False: render live)
-    stamp_dwell_ms: float = 10.0  # bolt on the ground: the cylinder valve stays on extend + this
-
-
-def cylinder_on_ms(cfg: UnitConfig, dwell_ms: float) -> list[int]:
-    """Valve-on time per cylinder rank (front, rear), ms: the bolt's stroke to the ground
-    (``extend_ms``) plus the time it stays there. The PLC holds a cylinder's valve on for
-    ``CylExtendMs`` (default 40 ms, the paper's stamping time), which the gateway does not write;
-    with the unit's 40 ms stroke a 40 ms pulse retracts the bolt the instant it reaches the ground
-    (``sim.actuators``: contact = pulse - extend_ms), so every stamp of the demo touched nothing.
-    """
-    ranks = (cfg.tools.front_stamp, cfg.tools.rear_stamp)
-    return [int(math.ceil(r.extend_ms + dwell_ms)) for r in ranks]
 
 
 def shots_after_pass(shots: list[Any], t0_ns: int, end_s: float) -> int:
@@ -273,15 +261,14 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
             World(cfg, Scenario.model_validate({**raw_scenario, "t0_ns": 0}))
         )
     py = sys.executable
-    cyl_on_ms = cylinder_on_ms(cfg, opts.stamp_dwell_ms)
-    timing = [f"CylExtendMs[{rank}]={ms}" for rank, ms in enumerate(cyl_on_ms)]
-    log.info("cylinder valve-on time (front, rear): %s ms", cyl_on_ms)
+    # the gateway writes the cylinders' valve-on time (stroke + dwell) from the unit file
+    log.info("actuator timing: %s", actuator_timing_ms(cfg.tools))
     plc = Process(
         "soft PLC",
         [py, "-m", "plc.runtime", "serve", *map(str, ST_SOURCES), "--modbus",
          f"127.0.0.1:{modbus_port}", "--clock-offset-us", str(opts.plc_clock_offset_us),
          "--clock-drift-ppm", str(opts.plc_clock_drift_ppm), "--trace-coils", str(trace_path),
-         "--stats-every", "5", *[a for f in (*FIELD_INPUTS, *timing) for a in ("--force", f)]],
+         "--stats-every", "5", *[a for f in FIELD_INPUTS for a in ("--force", f)]],
         out / "plc.log",
     )  # fmt: skip
     gateway = Process(

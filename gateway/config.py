@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -116,6 +117,9 @@ class GatewayConfig:
     zenoh: ZenohSettings = field(default_factory=ZenohSettings)
     gateway: GatewaySection = field(default_factory=GatewaySection)
     clocksync: ClockSyncSection = field(default_factory=ClockSyncSection)
+    # PLC actuator timing from the unit's tools: CylExtendMs (front, rear), CylRetractMs (front,
+    # rear), NozzleMinOffMs; written at connect and after a PLC restart. None: left as they are.
+    actuator_timing_ms: dict[str, list[int]] | None = None
 
     def st_paths(self) -> list[str]:
         out = []
@@ -143,4 +147,18 @@ class GatewayConfig:
             zenoh=ZenohSettings(zn.mode, list(zn.listen), list(zn.connect), zn.multicast_scouting),
             gateway=cfg.section("gateway", GatewaySection),
             clocksync=cfg.section("clocksync", ClockSyncSection),
+            actuator_timing_ms=actuator_timing_ms(cfg.tools),
         )
+
+
+def actuator_timing_ms(tools: Any) -> dict[str, list[int]]:
+    """The PLC's actuator timing words from the unit's ``[tools.*]``: a cylinder's valve is on
+    for the bolt's stroke plus its dwell on the ground (``extend_ms + dwell_ms``; the PLC's own
+    default, the bare 40 ms stroke, would retract the bolt the instant it touched), then waits
+    ``retract_ms``; a nozzle rests ``min_off_ms`` between shots. Rounded up to whole ms."""
+    ranks = (tools.front_stamp, tools.rear_stamp)
+    return {
+        "CylExtendMs": [math.ceil(r.extend_ms + r.dwell_ms) for r in ranks],
+        "CylRetractMs": [math.ceil(r.retract_ms) for r in ranks],
+        "NozzleMinOffMs": [math.ceil(tools.spray.min_off_ms)],
+    }

@@ -334,10 +334,12 @@ class Gateway:
         await self._write_heartbeat()
 
     async def _write_session(self) -> None:
-        """Write GatewaySession (and the lead times, also lost at a PLC restart)."""
+        """Write GatewaySession (and the lead times and actuator timing, also lost at a PLC
+        restart)."""
         await self.link.write(self.map["GatewaySession"].address, [self.session_id])
         if self._lead_time_us is not None:
             await self._write_lead_times(self._lead_time_us)
+        await self._write_actuator_timing()
         self._session_written_ns = time.monotonic_ns()
 
     def _session_check(self, echo: int, where: str) -> bool:
@@ -1025,6 +1027,20 @@ class Gateway:
         for v in values:
             words.extend(int_to_words(int(v), reg.words))
         await self.link.write(reg.address, words)
+
+    async def _write_actuator_timing(self) -> None:
+        """CylExtendMs, CylRetractMs, NozzleMinOffMs from the unit file, where the program has
+        them (``GatewayConfig.actuator_timing_ms``)."""
+        timing = self.config.actuator_timing_ms or {}
+        for name, values in timing.items():
+            reg = self.map.regs.get(name)
+            if reg is None:
+                continue
+            if len(values) != reg.count:
+                raise ValueError(f"{name}: {len(values)} values for {reg.count} registers")
+            await self.link.write(reg.address, [int(v) & 0xFFFF for v in values])
+        if timing:
+            logger.info("actuator timing written: %s", timing)
 
     async def _pulse_command(self, bit: int) -> None:
         cw = self.map["CommandWord"]

@@ -44,6 +44,8 @@ PLC_WRITES = (
     "ShotCount",
 )
 REQUIRED = GATEWAY_WRITES + PLC_WRITES
+ACTUATOR_TIMING = ("CylExtendMs", "CylRetractMs", "NozzleMinOffMs")
+"""Written from the unit file at connect when the program has them (optional)."""
 OUTPUT_COILS = ("CylinderValve", "NozzleValve")
 """Coils read for the status (optional: a program without them reports no outputs)."""
 
@@ -114,7 +116,7 @@ class PlcMap:
                 continue
             bare = str(point.name).split(".")[-1]
             elem_type = str(point.type_name).upper().rsplit(" OF ", 1)[-1].strip()
-            for want in REQUIRED:
+            for want in REQUIRED + ACTUATOR_TIMING:
                 if bare.lower() == want.lower():
                     regs[want] = Reg(
                         want,

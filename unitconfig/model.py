@@ -80,6 +80,9 @@ class StampRankConfig(_Rank):
     valve_latency_ms: float = Field(ge=0)
     extend_ms: float = Field(gt=0)
     retract_ms: float = Field(gt=0)
+    # the bolt stays on the ground this long after its stroke: the cylinder valve is held on
+    # for extend_ms + dwell_ms (the gateway writes it to the PLC's CylExtendMs)
+    dwell_ms: float = Field(default=10.0, ge=0)
     bolt_diameter_mm: float = Field(gt=0)
     stroke_mm: float = Field(gt=0)
     working_height_mm: float = Field(ge=0)

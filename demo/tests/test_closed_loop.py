@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
-from demo.closed_loop import FateLog, cylinder_on_ms, shots_after_pass
+from demo.closed_loop import FateLog, shots_after_pass
+from gateway.config import actuator_timing_ms
 from sim.actuators import OutputTransition, actuations
 from unitconfig import load_unit_config
 
@@ -36,12 +39,14 @@ def _contact_ms(cfg, on_ms: float) -> float | None:
 
 def test_cylinder_valve_stays_on_until_the_bolt_has_touched(cfg) -> None:
     """The PLC's default valve-on time is the 40 ms stroke itself: on the simulated ground that
-    bolt lifts the instant it arrives (the demo's stamps treated 0 of 4 weeds). The demo sets
-    ``CylExtendMs`` to the stroke plus a dwell, so every stamp touches for that dwell."""
+    bolt lifts the instant it arrives (the demo's stamps once treated 0 of 4 weeds). The gateway
+    writes ``CylExtendMs`` = stroke + the unit's dwell, so every stamp touches for that dwell."""
     stroke = cfg.tools.front_stamp.extend_ms
+    dwell = cfg.tools.front_stamp.dwell_ms
+    assert dwell > 0
     assert _contact_ms(cfg, 40.0) is None  # the PLC default with the unit's 40 ms stroke
-    on = cylinder_on_ms(cfg, dwell_ms=10.0)
-    assert on == [50, 50]
+    on = actuator_timing_ms(cfg.tools)["CylExtendMs"]
+    assert on == [math.ceil(stroke + dwell), math.ceil(cfg.tools.rear_stamp.extend_ms + dwell)]
     assert _contact_ms(cfg, on[0]) == pytest.approx(on[0] - stroke)
 
 

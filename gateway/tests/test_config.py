@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -24,6 +25,23 @@ def test_defaults_from_the_embedded_unit() -> None:
     assert cfg.modbus.kind == "tcp" and cfg.gateway.batch_max == 12
     assert cfg.clocksync.bound_us == 1000 and cfg.zenoh.multicast_scouting is False
     assert all(Path(p).exists() for p in cfg.st_paths())
+
+
+def test_actuator_timing_from_the_tools() -> None:
+    """The cylinders' valve stays on for the stroke plus the dwell on the ground (the PLC's own
+    40 ms default is the bare stroke); retract and nozzle rest as the unit file says."""
+    unit = load_unit_config()
+    t = GatewayConfig.from_unit_config(unit).actuator_timing_ms
+    fs, rs = unit.tools.front_stamp, unit.tools.rear_stamp
+    assert t == {
+        "CylExtendMs": [
+            math.ceil(fs.extend_ms + fs.dwell_ms),
+            math.ceil(rs.extend_ms + rs.dwell_ms),
+        ],
+        "CylRetractMs": [math.ceil(fs.retract_ms), math.ceil(rs.retract_ms)],
+        "NozzleMinOffMs": [math.ceil(unit.tools.spray.min_off_ms)],
+    }
+    assert t["CylExtendMs"] == [50, 50]  # 40 ms stroke + 10 ms dwell in config/unit.toml
 
 
 def test_sections_read(tmp_path: Path) -> None:

@@ -37,9 +37,20 @@ def accepted_count(fates: FateLog, tid: int) -> int:
     return fates.of(tid).count(m.Fate.ACCEPTED)
 
 
+TIMING = {"CylExtendMs": [55, 57], "CylRetractMs": [41, 42], "NozzleMinOffMs": [23]}
+
+
+def timing_in_plc(plc: SoftPlcProcess) -> dict[str, list[int]]:
+    return {
+        name: [int(plc.get(f"{name}[{i}]" if len(v) > 1 else name)) for i in range(len(v))]
+        for name, v in TIMING.items()
+    }
+
+
 def test_targets_fire_on_time_and_plc_killed_and_restarted(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
+    """... and the actuator timing of the unit file is in the PLC, also after its restart."""
     a, b = zenoh_pair
     pmap = softplc_map()
     plc = SoftPlcProcess(clock_offset_us=OFFSET_US, clock_drift_ppm=DRIFT_PPM)
@@ -49,8 +60,10 @@ def test_targets_fire_on_time_and_plc_killed_and_restarted(
         nonlocal plc
         unit = unique_unit("soft")
         fates = FateLog(b, unit)
-        async with running_gateway(make_config(unit, port), a, b, pmap) as gw:
+        cfg = dataclasses.replace(make_config(unit, port), actuator_timing_ms=TIMING)
+        async with running_gateway(cfg, a, b, pmap) as gw:
             await enter_auto(gw)
+            assert timing_in_plc(plc) == TIMING
             pub = b.declare_publisher(m.key_targets(unit))
             now = time.monotonic_ns()
             soon = [
@@ -105,6 +118,7 @@ def test_targets_fire_on_time_and_plc_killed_and_restarted(
                 lambda: fates.ids_with(m.Fate.RESENT) == {x.id for x in later}, 5, "resent fates"
             )
             await enter_auto(gw)
+            assert timing_in_plc(plc) == TIMING  # written again to the new PLC
             await until(
                 lambda: all(accepted_count(fates, x.id) == 2 for x in later), 10, "later resent"
             )
