@@ -146,3 +146,33 @@ def test_config_checked() -> None:
         EstimatorConfig(bound_us=0)
     with pytest.raises(ValueError, match="reversed"):
         Estimator().add(Exchange(10, 5, 0))
+
+
+def test_robust_line_reaches_the_soft_l1_minimum_of_scipy() -> None:
+    """The estimator's IRLS fit is scipy's soft-L1 least squares (the reference), outliers and
+    the drift prior included, on random brackets."""
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    from clocksync.estimator import robust_line
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        n = int(rng.integers(3, 200))
+        x = np.sort(rng.uniform(-20e6, 0, n))
+        half = rng.uniform(20, 400, n)
+        y = 5.0 + 50e-6 * x + rng.normal(0, 1, n) * half / 2
+        out = rng.random(n) < 0.1
+        y[out] += rng.normal(0, 3000, out.sum())
+        w, prior_w = 1 / half, 1 / 100e-6
+
+        def resid(p, x=x, y=y, w=w, prior_w=prior_w):
+            return np.append((p[0] + p[1] * x - y) * w, p[1] * prior_w)
+
+        ref = least_squares(
+            resid, np.array([np.median(y), 0.0]), loss="soft_l1", f_scale=1.0,
+            x_scale=[np.median(half), 1e-5],
+        ).x  # fmt: skip
+        got = robust_line(x, y, w, prior_w)
+        assert abs(got[0] - ref[0]) < 0.01  # us
+        assert abs(got[1] - ref[1]) * 20e6 < 0.01  # drift, as us over the 20 s window
