@@ -18,7 +18,8 @@ import time
 import numpy as np
 
 from unitconfig import load_unit_config
-from vision import DetectionService, Detector
+from vision import DetectionService, Detector, load_model
+from vision.config import PIXELWISE_MODEL_PATH
 from vision.evaluation import ObjectScores, overlaps, truth_tables
 from vision.training.dataset import scenario_frames
 from vision.training.train import HELD_OUT_FROM
@@ -68,14 +69,14 @@ def _quality(det: Detector, frames: list, mm_per_px: float) -> tuple[float, Obje
     inter = union = 0
     scores = ObjectScores()
     for f in frames:
-        mask, labels, comps, _ = det.segment(f.image, f.nir)
+        a = det.analyse(f.image, f.nir)
         truth = f.truth.label > 0
-        inter += int(np.logical_and(mask > 0, truth).sum())
-        union += int(np.logical_or(mask > 0, truth).sum())
-        probs = det.classify(f.image, f.nir, labels, comps)
-        pred = [det.classifier.classes[int(k)] for k in probs.argmax(axis=1)] if len(comps) else []
+        inter += int(np.logical_and(a.mask > 0, truth).sum())
+        union += int(np.logical_or(a.mask > 0, truth).sum())
         cls, area, counted = truth_tables(f.truth.plants, mm_per_px, 20.0)
-        scores.add_frame(pred, overlaps(labels, comps, f.truth.label), cls, area, counted)
+        scores.add_frame(
+            a.predicted, overlaps(a.labels, a.components, f.truth.label), cls, area, counted
+        )
     return inter / union, scores
 
 
@@ -107,14 +108,22 @@ def _service_rate(det: Detector, frames: list) -> dict[str, float]:
 
 def main() -> list[dict]:
     logging.getLogger("sim").setLevel(logging.WARNING)
-    det = Detector()
+    results = _model_results(Detector(), "")
+    results += _model_results(
+        Detector(classifier=load_model(PIXELWISE_MODEL_PATH)), "pixel-wise v2 "
+    )
+    return results
+
+
+def _model_results(det: Detector, prefix: str) -> list[dict]:
+    """The figures of one model; ``prefix`` starts every name (empty for the default model)."""
     # the same model without the split of touching plants: its cost, measured in the same run
     no_split = Detector(
         det.config.model_copy(update={"split_core_mm": 0.0}), classifier=det.classifier
     )
     unit = load_unit_config()
     mmpp = unit.detection_camera.mm_per_px
-    results: list[dict] = []
+    out: list[dict] = []
     all_frames: list = []
     total = ObjectScores()
     for stage in STAGES:
@@ -128,7 +137,7 @@ def main() -> list[dict]:
             ("classify", "classification"),
             ("frame", "whole frame"),
         ):
-            results.append(
+            out.append(
                 {
                     "name": f"{label} {stage}",
                     "value": round(times[k], 2),
@@ -139,7 +148,7 @@ def main() -> list[dict]:
             )
         if det.config.split_core_mm > 0:
             plain = _stage_times(no_split, frames)
-            results.append(
+            out.append(
                 {
                     "name": f"components without split {stage}",
                     "value": round(plain["components"], 2),
@@ -152,7 +161,7 @@ def main() -> list[dict]:
             )
         iou, s = _quality(det, frames, mmpp)
         total.merge(s)
-        results.append(
+        out.append(
             {
                 "name": f"mask IoU {stage}",
                 "value": round(iou, 4),
@@ -167,7 +176,7 @@ def main() -> list[dict]:
             ("crop recall", s.recall("crop")),
             ("crop precision", s.precision("crop")),
         ):
-            results.append(
+            out.append(
                 {
                     "name": f"{m} {stage}",
                     "value": round(100 * v, 1),
@@ -192,7 +201,7 @@ def main() -> list[dict]:
             "over detected objects only (how the paper labelled its ground truth)",
         ),
     ):
-        results.append(
+        out.append(
             {
                 "name": f"{m} all stages",
                 "value": round(100 * v, 1),
@@ -203,7 +212,7 @@ def main() -> list[dict]:
             }
         )
     svc = _service_rate(det, all_frames)
-    results.append(
+    out.append(
         {
             "name": "service frame rate",
             "value": round(svc["fps"], 2),
@@ -213,7 +222,7 @@ def main() -> list[dict]:
             f"{svc['submitted']} offered frames dropped (aim 5-8 Hz)",
         }
     )
-    results.append(
+    out.append(
         {
             "name": "submit() latency median",
             "value": round(svc["submit_median_us"], 1),
@@ -222,7 +231,9 @@ def main() -> list[dict]:
             "note": f"max {svc['submit_max_us']:.0f} us while the worker labels",
         }
     )
-    return results
+    for r in out:
+        r["name"] = prefix + r["name"]
+    return out
 
 
 if __name__ == "__main__":

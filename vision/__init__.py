@@ -6,12 +6,14 @@ Public nouns:
 - :class:`DetectionService` does it asynchronously beside the tracker, dropping frames rather than
   falling behind, with an optional :class:`DelayInjector`;
 - :class:`Detection` is one plant of one frame, :class:`FrameDetections` one frame's result;
-- :class:`Classifier` is a model that meets the contract (``docs/vision-model-contract.md``),
-  :class:`ContractError` what a model that does not meet it raises;
+- :class:`PixelClassifier` (contract v2, per pixel, the default) and :class:`Classifier`
+  (contract v1, per component) are models that meet the contract
+  (``docs/vision-model-contract.md``), :func:`load_model` loads either by its metadata,
+  :class:`ContractError` is what a model that does not meet it raises;
 - :class:`VisionConfig` is the ``[vision]`` table of the unit configuration.
 """
 
-from vision.classifier import Classifier, ContractError
+from vision.classifier import Classifier, ContractError, PixelClassifier, load_model
 from vision.config import DEFAULT_MODEL_PATH, VisionConfig
 from vision.delays import DelayInjector
 from vision.detection import Detection, FrameDetections
@@ -27,6 +29,8 @@ __all__ = [
     "DetectionService",
     "Detector",
     "FrameDetections",
+    "PixelClassifier",
     "ServiceStats",
     "VisionConfig",
+    "load_model",
 ]

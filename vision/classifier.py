@@ -1,8 +1,11 @@
-"""Crop/weed classifier behind the model contract v1 (``docs/vision-model-contract.md``).
+"""Crop/weed models behind the model contract (``docs/vision-model-contract.md``).
 
-Any ONNX model that meets the contract plugs in by configuration (``[vision] model_path``). A
-model that does not meet it is refused at load with :class:`ContractError` listing every
-difference (input names, shapes, dtypes, output shape, class count, metadata).
+Two versions: v1 (:class:`Classifier`) labels one patch per plant component; v2
+(:class:`PixelClassifier`) gives class scores per pixel of the whole image. :func:`load_model`
+picks the class by the metadata's ``contract_version``. Any ONNX model that meets a contract plugs
+in by configuration (``[vision] model_path``). A model that does not meet it is refused at load
+with :class:`ContractError` listing every difference (input names, shapes, dtypes, output shape,
+class count, metadata).
 """
 
 from __future__ import annotations
@@ -16,10 +19,14 @@ import numpy as np
 import onnxruntime as ort
 
 from vision.patches import CHANNELS, GEOMETRY
+from vision.pixelwise import CHANNELS_V2
 
 logger = logging.getLogger(__name__)
 
 CONTRACT_VERSION = 1
+CONTRACT_VERSIONS = (1, 2)
+IMAGE_INPUT = "image"
+SCORES_OUTPUT = "scores"
 PATCH_INPUT = "patch"
 GEOMETRY_INPUT = "geometry"
 OUTPUT = "probabilities"
@@ -39,8 +46,9 @@ def _is_batch_dim(d: Any) -> bool:
     return not isinstance(d, int) or d < 0
 
 
-def read_metadata(path: Path) -> dict[str, Any]:
-    """Read and check a model's metadata JSON (contract version and class order)."""
+def read_metadata(path: Path, versions: tuple[int, ...] = CONTRACT_VERSIONS) -> dict[str, Any]:
+    """Read and check a model's metadata JSON (contract version, class order; for v2 the input
+    resolution, size multiple and output stride)."""
     try:
         meta = json.loads(path.read_text())
     except FileNotFoundError:
@@ -51,8 +59,11 @@ def read_metadata(path: Path) -> dict[str, Any]:
         raise ContractError(f"{path}: expected a JSON object, got {type(meta).__name__}")
     problems = []
     version = meta.get("contract_version")
-    if version != CONTRACT_VERSION:
-        problems.append(f"key 'contract_version': expected {CONTRACT_VERSION}, got {version!r}")
+    if version not in versions:
+        expected = " or ".join(str(v) for v in versions)
+        problems.append(f"key 'contract_version': expected {expected}, got {version!r}")
+    if version == 2 and 2 in versions:
+        problems.extend(_v2_metadata_problems(meta))
     classes = meta.get("classes")
     if (
         not isinstance(classes, list)
@@ -72,6 +83,25 @@ def read_metadata(path: Path) -> dict[str, Any]:
     if problems:
         raise ContractError(f"{path}: " + "; ".join(problems))
     return meta
+
+
+def _v2_metadata_problems(meta: dict[str, Any]) -> list[str]:
+    problems = []
+    mmpp = meta.get("input_mm_per_px")
+    if isinstance(mmpp, bool) or not isinstance(mmpp, int | float) or not 0 < mmpp < 100:
+        problems.append(f"key 'input_mm_per_px': expected a number in (0, 100), got {mmpp!r}")
+    multiple = meta.get("size_multiple")
+    ok_multiple = (
+        isinstance(multiple, int) and not isinstance(multiple, bool) and 1 <= multiple <= 256
+    )
+    if not ok_multiple:
+        problems.append(f"key 'size_multiple': expected an integer in [1, 256], got {multiple!r}")
+    stride = meta.get("output_stride")
+    if not (isinstance(stride, int) and not isinstance(stride, bool) and stride >= 1):
+        problems.append(f"key 'output_stride': expected an integer >= 1, got {stride!r}")
+    elif ok_multiple and multiple % stride:
+        problems.append(f"key 'output_stride': must divide size_multiple {multiple}, got {stride}")
+    return problems
 
 
 def check_contract(
@@ -153,6 +183,19 @@ def check_contract(
     return {"patch_size": patch_size, "uses_geometry": uses_geometry}
 
 
+def _session(model_path: Path, intra_op_threads: int) -> ort.InferenceSession:
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = intra_op_threads
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    try:
+        return ort.InferenceSession(
+            str(model_path), sess_options=opts, providers=["CPUExecutionProvider"]
+        )
+    except Exception as exc:  # onnxruntime raises its own exception types
+        raise ContractError(f"{model_path}: onnxruntime cannot load it: {exc}") from None
+
+
 class Classifier:
     """An ONNX crop/weed model that meets contract v1, run with onnxruntime on the CPU.
 
@@ -172,6 +215,8 @@ class Classifier:
         When the model or its metadata does not meet the contract, or it does not load.
     """
 
+    contract_version = 1
+
     def __init__(
         self,
         model_path: str | Path,
@@ -186,18 +231,9 @@ class Classifier:
         )
         if not self.model_path.is_file():
             raise ContractError(f"{self.model_path}: model file not found")
-        self.metadata = read_metadata(self.metadata_path)
+        self.metadata = read_metadata(self.metadata_path, (1,))
         self.classes: list[str] = list(self.metadata["classes"])
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = intra_op_threads
-        opts.inter_op_num_threads = 1
-        opts.log_severity_level = 3
-        try:
-            self._session = ort.InferenceSession(
-                str(self.model_path), sess_options=opts, providers=["CPUExecutionProvider"]
-            )
-        except Exception as exc:  # onnxruntime raises its own exception types
-            raise ContractError(f"{self.model_path}: onnxruntime cannot load it: {exc}") from None
+        self._session = _session(self.model_path, intra_op_threads)
         spec = check_contract(self._session, self.classes, str(self.model_path))
         self.patch_size: int = spec["patch_size"]
         self.uses_geometry: bool = spec["uses_geometry"]
@@ -250,3 +286,162 @@ class Classifier:
             feeds[GEOMETRY_INPUT] = np.ascontiguousarray(geometry, np.float32)
         (probs,) = self._session.run([OUTPUT], feeds)
         return np.asarray(probs, np.float32)
+
+
+def check_contract_v2(session: ort.InferenceSession, classes: list[str], source: str) -> None:
+    """Check the graph of a loaded model against contract v2 (one image in, scores per pixel).
+
+    Raises
+    ------
+    ContractError
+        With every difference found, naming ``source``.
+    """
+    problems: list[str] = []
+    inputs = {i.name: i for i in session.get_inputs()}
+    outputs = {o.name: o for o in session.get_outputs()}
+    if IMAGE_INPUT not in inputs:
+        problems.append(f"no input named '{IMAGE_INPUT}' (found {sorted(inputs)})")
+    others = sorted(set(inputs) - {IMAGE_INPUT})
+    if others:
+        problems.append(f"input name(s) {others} are not in the contract (only '{IMAGE_INPUT}')")
+    if IMAGE_INPUT in inputs:
+        x = inputs[IMAGE_INPUT]
+        if x.type != "tensor(float)":
+            problems.append(f"input '{IMAGE_INPUT}' dtype: expected tensor(float), got {x.type}")
+        shape = list(x.shape)
+        ok = (
+            len(shape) == 4
+            and (shape[0] == 1 or _is_batch_dim(shape[0]))
+            and shape[1] == len(CHANNELS_V2)
+            and _is_batch_dim(shape[2])
+            and _is_batch_dim(shape[3])
+        )
+        if not ok:
+            problems.append(
+                f"input '{IMAGE_INPUT}' shape: expected [1, {len(CHANNELS_V2)}, H, W] with H and "
+                f"W dynamic, got {_dim_str(shape)}"
+            )
+    if SCORES_OUTPUT not in outputs:
+        problems.append(f"no output named '{SCORES_OUTPUT}' (found {sorted(outputs)})")
+    else:
+        o = outputs[SCORES_OUTPUT]
+        if o.type != "tensor(float)":
+            problems.append(f"output '{SCORES_OUTPUT}' dtype: expected tensor(float), got {o.type}")
+        shape = list(o.shape)
+        if len(shape) != 4:
+            problems.append(
+                f"output '{SCORES_OUTPUT}' shape: expected [1, K, h, w], got {_dim_str(shape)}"
+            )
+        elif isinstance(shape[1], int) and shape[1] >= 0 and shape[1] != len(classes):
+            problems.append(
+                f"output '{SCORES_OUTPUT}' class count: {shape[1]} in the model, {len(classes)} "
+                f"in the metadata classes {classes}"
+            )
+    if problems:
+        raise ContractError(f"{source} does not meet model contract v2: " + "; ".join(problems))
+
+
+class PixelClassifier:
+    """An ONNX model of contract v2: class probabilities per pixel of the whole camera-1 image.
+
+    Parameters
+    ----------
+    model_path : str or Path
+        The ONNX file.
+    metadata_path : str or Path, optional
+        Its metadata JSON (``contract_version`` 2, ``classes``, ``input_mm_per_px``,
+        ``size_multiple``, ``output_stride``). Defaults to ``model_path`` with suffix ``.json``.
+    intra_op_threads : int, optional
+        onnxruntime intra-op threads. Defaults to 1.
+
+    Raises
+    ------
+    ContractError
+        When the model or its metadata does not meet contract v2, or it does not load.
+    """
+
+    contract_version = 2
+
+    def __init__(
+        self,
+        model_path: str | Path,
+        metadata_path: str | Path | None = None,
+        intra_op_threads: int = 1,
+    ) -> None:
+        if intra_op_threads < 1:
+            raise ValueError(f"intra_op_threads must be >= 1, got {intra_op_threads}")
+        self.model_path = Path(model_path)
+        self.metadata_path = (
+            Path(metadata_path) if metadata_path else self.model_path.with_suffix(".json")
+        )
+        if not self.model_path.is_file():
+            raise ContractError(f"{self.model_path}: model file not found")
+        self.metadata = read_metadata(self.metadata_path, (2,))
+        self.classes: list[str] = list(self.metadata["classes"])
+        self.input_mm_per_px = float(self.metadata["input_mm_per_px"])
+        self.size_multiple = int(self.metadata["size_multiple"])
+        self.output_stride = int(self.metadata["output_stride"])
+        self.crop_index = self.classes.index("crop")
+        self.weed_index = self.classes.index("weed")
+        self._session = _session(self.model_path, intra_op_threads)
+        check_contract_v2(self._session, self.classes, str(self.model_path))
+        self._self_test()
+        logger.info(
+            "loaded model %s (contract v2): input %.4f mm/px, multiple %d, stride %d, classes %s",
+            self.model_path,
+            self.input_mm_per_px,
+            self.size_multiple,
+            self.output_stride,
+            self.classes,
+        )
+
+    def _self_test(self) -> None:
+        """Run a ``[1, 4, 2m, 3m]`` input: the output must be ``[1, K, 2m/s, 3m/s]``
+        probabilities (summing to 1 over the classes at every pixel)."""
+        m, s, k = self.size_multiple, self.output_stride, len(self.classes)
+        h, w = 2 * max(m, 8), 3 * max(m, 8)
+        x = np.zeros((1, len(CHANNELS_V2), h, w), np.float32)
+        x[..., : w // 2] = 0.5
+        try:
+            scores = self.predict(x)
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ContractError(f"{self.model_path}: a test image fails to run: {exc}") from None
+        expected = (1, k, h // s, w // s)
+        if scores.shape != expected:
+            raise ContractError(
+                f"{self.model_path}: output '{SCORES_OUTPUT}' of a [1, {len(CHANNELS_V2)}, {h}, "
+                f"{w}] input has shape {list(scores.shape)}, expected {list(expected)} (classes "
+                f"{self.classes}, output_stride {s})"
+            )
+        sums = scores.sum(axis=1)
+        if not (
+            np.all(np.isfinite(scores))
+            and np.all(scores >= -1e-4)
+            and np.allclose(sums, 1, atol=1e-3)
+        ):
+            raise ContractError(
+                f"{self.model_path}: output '{SCORES_OUTPUT}' must be probabilities per pixel "
+                f"(in [0, 1], summing to 1 over axis 1), got sums in "
+                f"[{float(sums.min()):.3g}, {float(sums.max()):.3g}]"
+            )
+
+    def predict(self, image: np.ndarray) -> np.ndarray:
+        """Class probabilities ``[1, K, H / s, W / s]`` (float32) of a ``[1, 4, H, W]`` input."""
+        (scores,) = self._session.run(
+            [SCORES_OUTPUT], {IMAGE_INPUT: np.ascontiguousarray(image, np.float32)}
+        )
+        return np.asarray(scores, np.float32)
+
+
+def load_model(
+    model_path: str | Path, metadata_path: str | Path | None = None, intra_op_threads: int = 1
+) -> Classifier | PixelClassifier:
+    """The model of the contract version its metadata states (v1 :class:`Classifier`, v2
+    :class:`PixelClassifier`)."""
+    model_path = Path(model_path)
+    meta_path = Path(metadata_path) if metadata_path else model_path.with_suffix(".json")
+    if not model_path.is_file():
+        raise ContractError(f"{model_path}: model file not found")
+    version = read_metadata(meta_path)["contract_version"]
+    cls = PixelClassifier if version == 2 else Classifier
+    return cls(model_path, meta_path, intra_op_threads)

@@ -16,6 +16,7 @@ logger = logging.getLogger(__name__)
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_MODEL_PATH = MODELS_DIR / "crop_weed_v1.onnx"
+PIXELWISE_MODEL_PATH = MODELS_DIR / "crop_weed_v2.onnx"
 
 
 class VisionConfig(BaseModel):
@@ -64,6 +65,35 @@ class VisionConfig(BaseModel):
     )
     border_margin_px: int = Field(
         default=0, ge=0, description="drop components whose box comes closer than this to the edge"
+    )
+    weed_share_threshold: float = Field(
+        default=0.5,
+        gt=0.0,
+        lt=1.0,
+        description="pixel-wise model: a vegetation pixel is weed where P(weed) / (P(crop) + "
+        "P(weed)) > this",
+    )
+    share_blur_mm: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=20.0,
+        description="pixel-wise model: Gaussian sigma of the smoothing of that share before the "
+        "threshold (0: none)",
+    )
+    min_crop_confidence: float = Field(
+        default=0.7,
+        ge=0.0,
+        le=1.0,
+        description="pixel-wise model: a crop plant whose mean crop share is below this is "
+        "labelled weed (uncertain plants are treated as weeds; 0: off)",
+    )
+    min_weed_confidence: float = Field(
+        default=0.7,
+        ge=0.0,
+        le=1.0,
+        description="pixel-wise model: a weed plant whose mean weed share is below this and that "
+        "touches crop pixels becomes part of the crop (a doubtful fragment on a beet leaf; 0: "
+        "off)",
     )
     patch_margin: float = Field(
         default=0.15, ge=0.0, le=2.0, description="context around a box, fraction of its side"

@@ -1,9 +1,11 @@
 """Draw a frame's detections (box, outline colour by class, label and confidence).
 
     python -m vision.draw --out docs/images/detection.png     # a held-out simulated frame
+    python -m vision.draw --model vision/models/crop_weed_v2.onnx --out docs/images/detection_v2.png
 
 The command renders a camera-1 frame of the simulator (a held-out seed), runs the detector and
-writes the picture: detections on the left (weeds red, crops green), ground truth on the right.
+writes the picture: detections on the left (boxes, and each plant's pixels tinted by its class:
+weeds red, crops green), ground truth on the right.
 """
 
 from __future__ import annotations
@@ -42,6 +44,21 @@ def draw_detections(
     return out
 
 
+def tint_classes(
+    image_bgr: np.ndarray, labels: np.ndarray, components: list, predicted: list[str]
+) -> np.ndarray:
+    """A copy of ``image_bgr`` with every plant's pixels tinted in its class colour (what a
+    pixel-wise model labelled them)."""
+    lut = np.zeros((int(labels.max()) + 1, 3), np.float32)
+    for c, label in zip(components, predicted, strict=True):
+        lut[c.index] = COLOURS_BGR.get(label, OTHER_BGR)
+    colour = lut[labels]
+    on = colour.any(axis=2, keepdims=True)
+    out = image_bgr.astype(np.float32)
+    out = np.where(on, 0.6 * out + 0.4 * colour, out)
+    return out.astype(np.uint8)
+
+
 def draw_truth(image_bgr: np.ndarray, truth: object, thickness: int = 2) -> np.ndarray:
     """A copy of ``image_bgr`` with the outline of every truth plant in its class colour."""
     out = image_bgr.copy()
@@ -59,6 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stage", default="4-leaf", choices=["2-leaf", "4-leaf", "mature"])
     p.add_argument("--frame", type=int, default=3, help="which camera-1 frame of the pass")
     p.add_argument("--density", type=float, default=30.0, help="weeds per m^2")
+    p.add_argument("--model", type=Path, default=None, help="ONNX model (default: configured)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from unitconfig import load_unit_config
@@ -72,11 +90,25 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     frame = frames[-1]
-    result = Detector.from_unit_config(unit).detect_frame(frame)
-    left = draw_detections(frame.image, result)
+    det = Detector.from_unit_config(unit)
+    if args.model is not None:
+        from vision.classifier import load_model
+
+        det = Detector(
+            det.config,
+            classifier=load_model(args.model),
+            mm_per_px=det.mm_per_px_ref,
+            width_px=det.width_px_ref,
+        )
+    result = det.detect_frame(frame)
+    a = det.analyse(frame.image, frame.nir)
+    left = draw_detections(tint_classes(frame.image, a.labels, a.components, a.predicted), result)
     right = draw_truth(frame.image, frame.truth)
     panels = []
-    for img, title in ((left, "detections (weed red, crop green)"), (right, "ground truth")):
+    for img, title in (
+        (left, "detections: weed red, crop green (pixels tinted)"),
+        (right, "ground truth"),
+    ):
         bar = np.full((56, img.shape[1], 3), 255, np.uint8)
         cv2.putText(bar, title, (12, 40), cv2.FONT_HERSHEY_SIMPLEX, 1.3, (0, 0, 0), 2)
         panels.append(np.vstack([bar, img]))

@@ -13,7 +13,8 @@ import functools
 import numpy as np
 import pytest
 
-from vision import Detector
+from vision import Detector, load_model
+from vision.config import PIXELWISE_MODEL_PATH
 from vision.evaluation import ObjectScores, overlaps, truth_tables
 from vision.tests.simdata import STAGES, held_out_frames, mm_per_px
 
@@ -29,26 +30,40 @@ FLOORS = {
 }
 
 
+#: the same for the pixel-wise model (contract v2, vision/models/crop_weed_v2.onnx, not the
+#: default: it misses the crop recall and weed precision floors of the default above; measured
+#: at the time of writing: 2-leaf 0.920 / 100 / 57 / 80 / 97, 4-leaf 0.969 / 92 / 77 / 61 / 95,
+#: mature 0.981 / 89 / 97 / 90 / 67)
+FLOORS_V2 = {
+    "2-leaf": (0.90, 95, 55, 75, 95),
+    "4-leaf": (0.95, 90, 75, 55, 90),
+    "mature": (0.96, 85, 95, 85, 60),
+}
+MODELS = ("default", "pixelwise")
+
+
 @functools.cache
-def detector() -> Detector:
+def detector(model: str = "default") -> Detector:
+    if model == "pixelwise":
+        return Detector(classifier=load_model(PIXELWISE_MODEL_PATH))
     return Detector()
 
 
 @functools.cache
-def stage_scores(stage: str) -> tuple[float, ObjectScores]:
-    det = detector()
+def stage_scores(stage: str, model: str = "default") -> tuple[float, ObjectScores]:
+    det = detector(model)
     inter = union = 0
     scores = ObjectScores()
     mmpp = mm_per_px()
     for f in held_out_frames(stage):
-        mask, labels, comps, _ = det.segment(f.image, f.nir)
+        a = det.analyse(f.image, f.nir)
         truth = f.truth.label > 0
-        inter += int(np.logical_and(mask > 0, truth).sum())
-        union += int(np.logical_or(mask > 0, truth).sum())
-        probs = det.classify(f.image, f.nir, labels, comps)
-        pred = [det.classifier.classes[int(k)] for k in probs.argmax(axis=1)] if len(comps) else []
+        inter += int(np.logical_and(a.mask > 0, truth).sum())
+        union += int(np.logical_or(a.mask > 0, truth).sum())
         cls, area, counted = truth_tables(f.truth.plants, mmpp, MIN_VISIBLE_MM2)
-        scores.add_frame(pred, overlaps(labels, comps, f.truth.label), cls, area, counted)
+        scores.add_frame(
+            a.predicted, overlaps(a.labels, a.components, f.truth.label), cls, area, counted
+        )
     return inter / union, scores
 
 
@@ -58,16 +73,20 @@ def test_vegetation_mask_iou_per_stage(stage):
     assert iou >= FLOORS[stage][0], f"{stage}: mask IoU {iou:.3f}"
 
 
+@pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("stage", STAGES)
-def test_objectwise_precision_recall_per_stage(stage):
-    _, s = stage_scores(stage)
+def test_objectwise_precision_recall_per_stage(stage, model):
+    _, s = stage_scores(stage, model)
+    floors = (FLOORS if model == "default" else FLOORS_V2)[stage]
     summary = s.summary()
     assert s.plants["crop"] > 5 and s.plants["weed"] > 5, summary
     got = (s.precision("crop"), s.recall("crop"), s.precision("weed"), s.recall("weed"))
     for name, value, floor in zip(
         ("crop precision", "crop recall", "weed precision", "weed recall"),
         got,
-        FLOORS[stage][1:],
+        floors[1:],
         strict=True,
     ):
-        assert 100 * value >= floor, f"{stage}: {name} {100 * value:.1f} % < {floor} %: {summary}"
+        assert 100 * value >= floor, (
+            f"{model} model, {stage}: {name} {100 * value:.1f} % < {floor} %: {summary}"
+        )

@@ -14,8 +14,8 @@ from collections import Counter
 
 from vision.detector import Detector
 from vision.evaluation import majority_id, overlaps, truth_tables
-from vision.training.__main__ import _seeds
 from vision.training.dataset import scenario_frames
+from vision.training.objectwise import _seeds
 from vision.training.train import STAGES, pass_variation
 
 logger = logging.getLogger(__name__)
@@ -33,10 +33,9 @@ def diagnose(
             for f in scenario_frames(
                 unit_config, seed, stage, scale, frames, **pass_variation(0, seed)
             ):
-                _, labels, comps, _ = detector.segment(f.image, f.nir)
-                probs = detector.classify(f.image, f.nir, labels, comps)
-                pred = [detector.classifier.classes[k] for k in probs.argmax(1)] if comps else []
-                ovs = overlaps(labels, comps, f.truth.label)
+                a = detector.analyse(f.image, f.nir)
+                pred = a.predicted
+                ovs = overlaps(a.labels, a.components, f.truth.label)
                 cls, area, counted = truth_tables(f.truth.plants, mmpp, 20.0)
                 for pid in counted:
                     c = cls[pid]

@@ -3,8 +3,9 @@
 Renders the validation passes exactly as the training does (seeds 500-511 by default: stage and
 image scale alternate per pass) and scores the detector on them, with the ``[vision]`` settings
 given as ``key=value`` overrides (for instance ``split_core_mm=3``) and optionally another model.
-``--truth-labels`` labels every component with the truth class covering most of its pixels: the
-ceiling that a perfect object classifier would reach with this segmentation. Held-out seeds
+``--truth-labels`` labels every component of the vegetation mask with the truth class covering
+most of its pixels: the ceiling that a perfect object classifier (contract v1) would reach with
+this segmentation. Held-out seeds
 (>= 1000) are refused: choices are made here, never on the held-out passes.
 """
 
@@ -15,12 +16,12 @@ import json
 import logging
 from pathlib import Path
 
-from vision.classifier import Classifier
+from vision.classifier import load_model
 from vision.config import VisionConfig
 from vision.detector import Detector
 from vision.evaluation import ObjectScores, majority_id, overlaps, truth_tables
-from vision.training.__main__ import _override, _seeds
 from vision.training.dataset import scenario_frames
+from vision.training.objectwise import _override, _seeds
 from vision.training.train import HELD_OUT_FROM, TrainSpec, pass_variation
 
 logger = logging.getLogger(__name__)
@@ -39,16 +40,14 @@ def validate(
         mmpp = cam.mm_per_px / scale
         var = pass_variation(spec.seed, seed)
         for f in scenario_frames(unit_config, seed, stage, scale, spec.frames_per_seed, **var):
-            _, labels, comps, _ = detector.segment(f.image, f.nir)
+            if truth_labels:
+                _, labels, comps, _ = detector.segment(f.image, f.nir)
+            else:
+                a = detector.analyse(f.image, f.nir)
+                labels, comps = a.labels, a.components
             ovs = overlaps(labels, comps, f.truth.label)
             cls, area, counted = truth_tables(f.truth.plants, mmpp, spec.min_visible_mm2)
-            if truth_labels:
-                pred = [cls.get(majority_id(ov), "crop") for ov in ovs]
-            else:
-                probs = detector.classify(f.image, f.nir, labels, comps)
-                pred = (
-                    [detector.classifier.classes[int(k)] for k in probs.argmax(1)] if comps else []
-                )
+            pred = [cls.get(majority_id(ov), "crop") for ov in ovs] if truth_labels else a.predicted
             for s in (per.setdefault(stage, ObjectScores()), total):
                 s.add_frame(pred, ovs, cls, area, counted)
     out = {stage: s.summary() for stage, s in sorted(per.items())}
@@ -73,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     unit = load_unit_config()
     base = unit.section("vision", VisionConfig)
     config = VisionConfig(**{**base.model_dump(), **dict(args.overrides)})
-    clf = Classifier(args.model) if args.model else None
+    clf = load_model(args.model) if args.model else None
     det = Detector(
         config,
         classifier=clf,
