@@ -114,9 +114,13 @@ def _run_rate(session: zenoh.Session, rate: int, duration_s: float, id0: int) ->
     t_start = time.monotonic_ns()
     for i in range(n):
         due = t_start + int(i * 1e9 / rate)
-        while (now := time.monotonic_ns()) < due:
-            if due - now > 200_000:
-                time.sleep((due - now - 100_000) / 1e9)
+        # sleep to the publication time, no busy wait: a spin would take a third of a core
+        # from the processes under test; a late wake only shifts this target's t_pub, which is
+        # stamped below, and the absolute schedule keeps the offered rate
+        now = time.monotonic_ns()
+        if due > now:
+            time.sleep((due - now) / 1e9)
+            now = time.monotonic_ns()
         tid = id0 + i
         msg = m.TargetMessage(
             id=tid, unit=UNIT, list=list(m.TargetList)[i % 3], lane=i // 3 % 9,
