@@ -1,4 +1,4 @@
-"""Why plants are missed: ``python -m vision.training.diagnose [--seeds 520-525] [--scale 0.5]``.
+"""Why plants are missed: ``python -m vision.training.diagnose [--seeds 520-525] [--model M]``.
 
 For every plant that counts for recall and is not found as its class, says why: not in the mask
 (or too small), in its own component but misclassified, merged into a component of another
@@ -11,7 +11,9 @@ import argparse
 import json
 import logging
 from collections import Counter
+from pathlib import Path
 
+from vision.classifier import load_model
 from vision.detector import Detector
 from vision.evaluation import majority_id, overlaps, truth_tables
 from vision.training.dataset import scenario_frames
@@ -67,12 +69,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=_seeds, default=tuple(range(520, 526)), help="scenario seeds")
     p.add_argument("--scale", type=float, default=0.5, help="image scale")
     p.add_argument("--frames", type=int, default=4, help="frames per pass")
+    p.add_argument("--model", type=Path, default=None, help="ONNX model (default: configured)")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     from unitconfig import load_unit_config
 
     unit = load_unit_config()
-    result = diagnose(unit, Detector.from_unit_config(unit), args.seeds, args.scale, args.frames)
+    det = Detector.from_unit_config(unit)
+    if args.model is not None:
+        det = Detector(
+            det.config,
+            classifier=load_model(args.model),
+            mm_per_px=det.mm_per_px_ref,
+            width_px=det.width_px_ref,
+        )
+    result = diagnose(unit, det, args.seeds, args.scale, args.frames)
     print(json.dumps(result, indent=2))
     return 0
 
