@@ -196,6 +196,20 @@ def _session(model_path: Path, intra_op_threads: int) -> ort.InferenceSession:
         raise ContractError(f"{model_path}: onnxruntime cannot load it: {exc}") from None
 
 
+def _open(
+    model_path: str | Path, metadata_path: str | Path | None, intra_op_threads: int, version: int
+) -> tuple[Path, Path, dict[str, Any]]:
+    """The checks every model class starts with: thread count, the model file there, its
+    metadata (default: the model's path with ``.json``) read and of this contract version."""
+    if intra_op_threads < 1:
+        raise ValueError(f"intra_op_threads must be >= 1, got {intra_op_threads}")
+    model = Path(model_path)
+    meta = Path(metadata_path) if metadata_path else model.with_suffix(".json")
+    if not model.is_file():
+        raise ContractError(f"{model}: model file not found")
+    return model, meta, read_metadata(meta, (version,))
+
+
 class Classifier:
     """An ONNX crop/weed model that meets contract v1, run with onnxruntime on the CPU.
 
@@ -223,15 +237,9 @@ class Classifier:
         metadata_path: str | Path | None = None,
         intra_op_threads: int = 1,
     ) -> None:
-        if intra_op_threads < 1:
-            raise ValueError(f"intra_op_threads must be >= 1, got {intra_op_threads}")
-        self.model_path = Path(model_path)
-        self.metadata_path = (
-            Path(metadata_path) if metadata_path else self.model_path.with_suffix(".json")
+        self.model_path, self.metadata_path, self.metadata = _open(
+            model_path, metadata_path, intra_op_threads, 1
         )
-        if not self.model_path.is_file():
-            raise ContractError(f"{self.model_path}: model file not found")
-        self.metadata = read_metadata(self.metadata_path, (1,))
         self.classes: list[str] = list(self.metadata["classes"])
         self._session = _session(self.model_path, intra_op_threads)
         spec = check_contract(self._session, self.classes, str(self.model_path))
@@ -368,15 +376,9 @@ class PixelClassifier:
         metadata_path: str | Path | None = None,
         intra_op_threads: int = 1,
     ) -> None:
-        if intra_op_threads < 1:
-            raise ValueError(f"intra_op_threads must be >= 1, got {intra_op_threads}")
-        self.model_path = Path(model_path)
-        self.metadata_path = (
-            Path(metadata_path) if metadata_path else self.model_path.with_suffix(".json")
+        self.model_path, self.metadata_path, self.metadata = _open(
+            model_path, metadata_path, intra_op_threads, 2
         )
-        if not self.model_path.is_file():
-            raise ContractError(f"{self.model_path}: model file not found")
-        self.metadata = read_metadata(self.metadata_path, (2,))
         self.classes: list[str] = list(self.metadata["classes"])
         self.input_mm_per_px = float(self.metadata["input_mm_per_px"])
         self.size_multiple = int(self.metadata["size_multiple"])
