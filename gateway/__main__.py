@@ -15,7 +15,7 @@ import zenoh
 from gateway.config import GatewayConfig, ZenohSettings
 from gateway.core import Gateway
 from gateway.link import ModbusTarget
-from plc.runtime.engine import quiet_gc
+from plc.runtime.engine import quiet_gc, set_timer_slack
 
 logger = logging.getLogger(__name__)
 
@@ -30,6 +30,7 @@ async def _run(config: GatewayConfig) -> None:
         )
         gw = Gateway(config, session)
         quiet_gc()  # no full GC pass of tens of ms in the middle of a batch
+        set_timer_slack(1_000)  # the loop's waits end within ~1 us, not the kernel's 50 us
         await gw.run()
 
 

@@ -704,8 +704,13 @@ class Gateway:
         """Wait ``delay_s`` or until new work arrives. Sub-millisecond delays are exact only on
         a loop whose selector is (``python -m gateway`` runs on ``selectors.SelectSelector``;
         epoll rounds timeouts up to whole milliseconds)."""
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._wake_sender.wait(), delay_s)
+        # a timer that sets the wake event, rather than asyncio.wait_for (a task per wait)
+        ev = self._wake_sender
+        timer = asyncio.get_running_loop().call_later(delay_s, ev.set)
+        try:
+            await ev.wait()
+        finally:
+            timer.cancel()
 
     def _busy_batch(self) -> _Batch | None:
         return self._unanswered or self._pending

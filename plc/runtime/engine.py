@@ -194,7 +194,7 @@ _PR_SET_TIMERSLACK = 29
 _PR_GET_TIMERSLACK = 30
 
 
-def _set_timer_slack(slack_ns: int) -> int | None:
+def set_timer_slack(slack_ns: int) -> int | None:
     """Set the calling thread's timer slack (Linux prctl); the previous value, or None where
     that is not possible (other systems, no libc)."""
     if not sys.platform.startswith("linux"):
@@ -484,7 +484,7 @@ class Runtime:
         t0 = mono()
         self._wall_t0_ns = t0 - self._time_us * 1000
         prev_slack = (
-            _set_timer_slack(self.wall_timer_slack_ns)
+            set_timer_slack(self.wall_timer_slack_ns)
             if self.wall_timer_slack_ns is not None
             else None
         )
@@ -524,7 +524,7 @@ class Runtime:
                     deadline = t0 + k * base_ns
         finally:
             if prev_slack is not None:
-                _set_timer_slack(prev_slack)
+                set_timer_slack(prev_slack)
             self._time_us = self.time_us
             self._wall_t0_ns = None
             self.clock = "wall"
