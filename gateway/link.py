@@ -70,10 +70,16 @@ class _TcpProtocol(asyncio.Protocol):
     def data_received(self, data: bytes) -> None:
         buf = self.buf + data if self.buf else data
         if len(buf) >= 6:
-            need = 6 + (buf[4] << 8 | buf[5])
+            length = buf[4] << 8 | buf[5]
+            need = 6 + length
+            w = self.waiter
+            if not 2 <= length <= 260:  # not a Modbus answer: fail now, not at the timeout
+                if w is not None and not w.done():
+                    w.set_exception(ModbusException(f"bad MBAP length {length}"))
+                self.buf = b""
+                return
             if len(buf) >= need:
                 frame, buf = buf[:need], buf[need:]
-                w = self.waiter
                 if w is not None and not w.done():
                     w.set_result(frame)
                 # else: an answer nobody waits for (its request timed out): the master closes
@@ -141,8 +147,6 @@ class _TcpMaster:
             body = frame[7:]
             if r_tid != tid or r_pid != 0:
                 raise ModbusException(f"answer to transaction {r_tid}, expected {tid}")
-            if not body:
-                raise ModbusException("empty answer")
             if body[0] == pdu[0] | 0x80:
                 raise ModbusException(f"exception {body[1] if len(body) > 1 else '?'}")
             if body[0] != pdu[0]:

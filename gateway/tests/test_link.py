@@ -35,7 +35,7 @@ def test_requests_against_the_fake_plc() -> None:
     asyncio.run(body())
 
 
-@pytest.mark.parametrize("fault", ["wrong_tid", "silent"])
+@pytest.mark.parametrize("fault", ["wrong_tid", "silent", "bad_length"])
 def test_bad_answer_closes_the_connection(fault: str) -> None:
     async def body() -> None:
         served = 0
@@ -50,6 +50,10 @@ def test_bad_answer_closes_the_connection(fault: str) -> None:
                     served += 1
                     if served == 1 and fault == "silent":
                         continue  # no answer: the master times out
+                    if served == 1 and fault == "bad_length":  # a header that is not Modbus
+                        writer.write(struct.pack(">HHHB", tid, 0, 0x0400, uid) + b"\x03")
+                        await writer.drain()
+                        continue
                     if served == 1:
                         tid ^= 0x5555
                     _, count = struct.unpack(">HH", pdu[1:5])
@@ -63,7 +67,8 @@ def test_bad_answer_closes_the_connection(fault: str) -> None:
         port = server.sockets[0].getsockname()[1]
         link = PlcLink(ModbusTarget(port=port, timeout_s=0.2))
         assert await link.connect()
-        with pytest.raises(LinkError):
+        expected = {"wrong_tid": "answer to transaction", "silent": "no answer"}
+        with pytest.raises(LinkError, match=expected.get(fault, "bad MBAP length 1024")):
             await link.read(0, 2)
         assert not link.connected
         with pytest.raises(LinkError, match="not connected"):
