@@ -212,6 +212,18 @@ class Gateway:
         self._stop_event: asyncio.Event | None = None
         self._stop_requested = False
         self._lead_time_us = list(g.lead_time_us) if g.lead_time_us else None
+        # the actuator timing the program has variables for, their element counts checked once
+        self._actuator_timing = {
+            name: list(values)
+            for name, values in (config.actuator_timing_ms or {}).items()
+            if name in self.map.regs
+        }
+        for name, values in self._actuator_timing.items():
+            if len(values) != self.map[name].count:
+                raise ValueError(
+                    f"actuator timing {name}: {len(values)} values for the PLC's "
+                    f"{self.map[name].count} elements ({self.map.source})"
+                )
         # not express: an express put flushes one message per write, 50-100 us on the loop's
         # thread (a fate per target); without it Zenoh batches only under back-pressure
         self._pub_fates = session.declare_publisher(
@@ -645,12 +657,11 @@ class Gateway:
                 now = time.monotonic()
                 # the pending batch is consumed once a scan has started after its write: a
                 # write before that would overwrite it (the PLC reads its mailbox once a scan)
-                consumed = (
-                    self._pending is None
-                    or not self._pace_writes
-                    or now >= self._pending.t_written + self._spacing_s
+                p = self._pending
+                t_safe = p.t_written + self._spacing_s if p is not None else now
+                may_write = p is None or (
+                    self._pipeline and (not self._pace_writes or now >= t_safe)
                 )
-                may_write = self._pending is None or (self._pipeline and consumed)
                 batch: list[BatchEntry] = []
                 if (self.queue or self._resend) and may_write:
                     est = self.clock.estimate()
@@ -681,7 +692,6 @@ class Gateway:
                 elif self._pending is not None:
                     # poll when the result can be there (a scan after the write), not before:
                     # every early poll costs the PLC a request
-                    t_safe = self._pending.t_written + self._spacing_s
                     if self._pipeline and self._pace_writes and (self.queue or self._resend):
                         if now < t_safe:  # the next write carries the read: wait for it
                             await self._sleep_or_wake(t_safe - now)
@@ -1026,26 +1036,24 @@ class Gateway:
                 self._finish(t, m.Fate.CLEARED, detail="PLC in SAFE: lists cleared")
 
     # ------------------------------------------------------------------ commands
-    async def _write_lead_times(self, values: list[int]) -> None:
-        reg = self.map["LeadTimeUs"]
+    async def _write_values(self, name: str, values: list[int]) -> None:
+        """Write ``values`` to the elements of variable ``name`` (each its register words)."""
+        reg = self.map[name]
         words: list[int] = []
         for v in values:
             words.extend(int_to_words(int(v), reg.words))
         await self.link.write(reg.address, words)
 
+    async def _write_lead_times(self, values: list[int]) -> None:
+        await self._write_values("LeadTimeUs", values)
+
     async def _write_actuator_timing(self) -> None:
         """CylExtendMs, CylRetractMs, NozzleMinOffMs from the unit file, where the program has
-        them (``GatewayConfig.actuator_timing_ms``)."""
-        timing = self.config.actuator_timing_ms or {}
-        for name, values in timing.items():
-            reg = self.map.regs.get(name)
-            if reg is None:
-                continue
-            if len(values) != reg.count:
-                raise ValueError(f"{name}: {len(values)} values for {reg.count} registers")
-            await self.link.write(reg.address, [int(v) & 0xFFFF for v in values])
-        if timing:
-            logger.info("actuator timing written: %s", timing)
+        them (``_actuator_timing``, checked against the program at start)."""
+        for name, values in self._actuator_timing.items():
+            await self._write_values(name, values)
+        if self._actuator_timing:
+            logger.info("actuator timing written: %s", self._actuator_timing)
 
     async def _pulse_command(self, bit: int) -> None:
         cw = self.map["CommandWord"]
