@@ -34,7 +34,6 @@ __all__ = [
     "EXC_ILLEGAL_VALUE",
     "PduHandler",
     "ServerStats",
-    "SUPPORTED_FUNCTION_CODES",
 ]
 
 # Table sizes (OpenPLC v3: BUFFER_SIZE 1024 bytes of bits, 1024 words per word area).
@@ -64,7 +63,6 @@ FC_WRITE_COILS = 15
 FC_WRITE_REGISTERS = 16
 FC_MASK_WRITE = 22
 FC_READ_WRITE = 23
-SUPPORTED_FUNCTION_CODES = (1, 2, 3, 4, 5, 6, 15, 16, 22, 23)
 
 _HH = struct.Struct(">HH")
 _HHB = struct.Struct(">HHB")

@@ -43,33 +43,11 @@ from typing import Any
 
 from pymodbus.framer import FramerRTU
 
-from .modbus_pdu import (
-    BIT_TABLE_SIZE,
-    HOLDING_TABLE_SIZE,
-    INPUT_REGISTER_TABLE_SIZE,
-    MAX_READ_BITS,
-    MAX_READ_REGISTERS,
-    MAX_RW_WRITE_REGISTERS,
-    MAX_WRITE_BITS,
-    MAX_WRITE_REGISTERS,
-    PduHandler,
-    ServerStats,
-)
+from .modbus_pdu import PduHandler, ServerStats
 
 logger = logging.getLogger(__name__)
 
-__all__ = [
-    "BIT_TABLE_SIZE",
-    "HOLDING_TABLE_SIZE",
-    "INPUT_REGISTER_TABLE_SIZE",
-    "MAX_READ_BITS",
-    "MAX_READ_REGISTERS",
-    "MAX_RW_WRITE_REGISTERS",
-    "MAX_WRITE_BITS",
-    "MAX_WRITE_REGISTERS",
-    "ModbusServer",
-    "ServerStats",
-]
+__all__ = ["ModbusServer", "ServerStats"]
 
 _MBAP = struct.Struct(">HHHB")
 # Modbus TCP ADU: 7 header bytes + at most 253 PDU bytes. A longer frame with a plausible header is
