@@ -201,18 +201,13 @@ def _server_cpu_per_request() -> tuple[float, float, float]:
     24 registers written, 14 read), over a raw socket: (CPU us per request above the idle rate,
     round trip median us, p99 us). The process runs the real application on the wall clock
     (1 ms task, ``gateway.softplc_harness``); the write goes to a word it does not use."""
-    import json
+    from gateway.testing import SoftPlcProcess
 
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gateway.softplc_harness", "--tcp"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-    )  # fmt: skip
-    try:
-        assert proc.stdout is not None and proc.stdin is not None
-        port = json.loads(proc.stdout.readline())["port"]
+    with SoftPlcProcess(auto_inputs=False) as plc:
+        pid = plc.proc.pid
 
         def ticks() -> int:
-            with open(f"/proc/{proc.pid}/stat") as fh:
+            with open(f"/proc/{pid}/stat") as fh:
                 f = fh.read().rsplit(")", 1)[1].split()
             return int(f[11]) + int(f[12])
 
@@ -222,7 +217,7 @@ def _server_cpu_per_request() -> tuple[float, float, float]:
         idle_per_s = (ticks() - t0) / (time.monotonic() - w0)
         pdu = struct.pack(">BHHHHB", 23, 1024 + 900, 14, 1024 + 1000, 24, 48) + bytes(48)
         rtts = []
-        with socket.create_connection(("127.0.0.1", port), timeout=5) as sock:
+        with socket.create_connection(("127.0.0.1", plc.port), timeout=5) as sock:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             t0, w0 = ticks(), time.monotonic()
             for i in range(SERVER_REQUESTS):
@@ -238,12 +233,6 @@ def _server_cpu_per_request() -> tuple[float, float, float]:
                 if got[7] != 23:
                     raise RuntimeError(f"FC 23 answered with an exception: {got[7:].hex()}")
             busy = (ticks() - t0) - idle_per_s * (time.monotonic() - w0)
-        proc.stdin.write("quit\n")
-        proc.stdin.flush()
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     rtts.sort()
     return busy / hz * 1e6 / SERVER_REQUESTS, statistics.median(rtts), rtts[int(0.99 * len(rtts))]
 
