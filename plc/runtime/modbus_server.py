@@ -165,7 +165,9 @@ class _RtuServer:
         port = self.port
         while not self._stop.is_set():
             try:
-                port.timeout = self.silence_s if buf else 0.05
+                timeout = self.silence_s if buf else 0.05
+                if port.timeout != timeout:  # pyserial reconfigures the line on every set
+                    port.timeout = timeout
                 chunk = port.read(port.in_waiting or 1)
             except Exception as exc:  # noqa: BLE001 - the line went away: log, keep trying
                 if self._stop.is_set():
