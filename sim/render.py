@@ -42,7 +42,6 @@ _CULL_MIN_PX = 16384
 _K3 = np.ones((3, 3), np.uint8)
 _REACH = np.float32(1.0 - (1.0 - 3.5 / GRID_PX) ** 2)
 _ZERO = cv2.BORDER_CONSTANT
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-10)
 
 
 @dataclass(slots=True)
@@ -77,16 +76,8 @@ class CameraRenderer:
         gu = (np.arange(self.nu) - 1 + 0.5) * g - 0.5
         gv = (np.arange(self.nv) - 1 + 0.5) * g - 0.5
         uu, vv = np.meshgrid(gu, gv)
-        pts = np.column_stack([uu.ravel(), vv.ravel()]).astype(np.float64)
-        norm = cv2.undistortPoints(
-            pts.reshape(-1, 1, 2),
-            model.camera_matrix,
-            model.dist_coeffs,
-            R=None,
-            P=None,
-            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 1e-10),
-        ).reshape(self.nv, self.nu, 2)
-        self.rays_cam = np.concatenate([norm, np.ones((self.nv, self.nu, 1))], axis=2)
+        pts = np.column_stack([uu.ravel(), vv.ravel()])
+        self.rays_cam = model.camera_rays(pts).reshape(self.nv, self.nu, 3)
         # Lighting: one multiplicative map (gain, colour balance, vignetting) and a noise bank.
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
         rr = ((xx - model.cx_px) / (w / 2)) ** 2 + ((yy - model.cy_px) / (h / 2)) ** 2
@@ -107,25 +98,7 @@ class CameraRenderer:
         self.noise_rng = np.random.default_rng(seed + 1)
         # Viewing rays through the image border (camera frame, distortion removed), for the
         # footprint: the pixels of CameraModel.ground_footprint(steps=4), undistorted once.
-        t = np.linspace(0.0, 1.0, 4, endpoint=False)
-        bw, bh = w - 1, h - 1
-        border = np.concatenate(
-            [
-                np.column_stack([t * bw, np.zeros_like(t)]),
-                np.column_stack([np.full_like(t, bw), t * bh]),
-                np.column_stack([bw - t * bw, np.full_like(t, bh)]),
-                np.column_stack([np.zeros_like(t), bh - t * bh]),
-            ]
-        )
-        bn = cv2.undistortPoints(
-            border.reshape(-1, 1, 2),
-            model.camera_matrix,
-            model.dist_coeffs,
-            R=None,
-            P=None,
-            criteria=_UNDISTORT_CRITERIA,
-        ).reshape(-1, 2)
-        self._border_rays = np.column_stack([bn, np.ones(len(bn))])
+        self._border_rays = model.camera_rays(model.border_pixels(4))
         self._pose: VehiclePose | None = None
         self._cam: CameraModel | None = None
         self._rays: np.ndarray | None = None

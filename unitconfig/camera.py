@@ -216,8 +216,8 @@ class CameraModel:
         uv[behind] = np.nan
         return uv
 
-    def rays(self, pixels: ArrayLike) -> np.ndarray:
-        """Unit viewing rays (Nx3, reference frame) through pixels (Nx2), distortion removed."""
+    def camera_rays(self, pixels: ArrayLike) -> np.ndarray:
+        """Viewing rays (Nx3, camera frame, z = 1) through pixels (Nx2), distortion removed."""
         px = _points2(pixels, "rays")
         norm = cv2.undistortPoints(
             px.reshape(-1, 1, 2),
@@ -227,8 +227,11 @@ class CameraModel:
             P=None,
             criteria=_UNDISTORT_CRITERIA,
         ).reshape(-1, 2)
-        d_cam = np.column_stack([norm, np.ones(len(norm))])
-        d = d_cam @ self.rotation.T
+        return np.column_stack([norm, np.ones(len(norm))])
+
+    def rays(self, pixels: ArrayLike) -> np.ndarray:
+        """Unit viewing rays (Nx3, reference frame) through pixels (Nx2), distortion removed."""
+        d = self.camera_rays(pixels) @ self.rotation.T
         return d / np.linalg.norm(d, axis=1, keepdims=True)
 
     def pixel_to_ground(
@@ -246,11 +249,11 @@ class CameraModel:
         s = np.where(s > 0, s, np.nan)
         return self.position_mm + s[:, None] * d
 
-    def ground_footprint(self, ground_z_mm: float = 0.0, steps: int = 8) -> np.ndarray:
-        """Outline (Mx3) of the image border on the plane ``z = ground_z_mm``."""
+    def border_pixels(self, steps: int = 8) -> np.ndarray:
+        """Pixels (4*steps x 2) around the image border, clockwise from the top-left corner."""
         w, h = self.width_px - 1, self.height_px - 1
         t = np.linspace(0.0, 1.0, steps, endpoint=False)
-        border = np.concatenate(
+        return np.concatenate(
             [
                 np.column_stack([t * w, np.zeros_like(t)]),
                 np.column_stack([np.full_like(t, w), t * h]),
@@ -258,7 +261,10 @@ class CameraModel:
                 np.column_stack([np.zeros_like(t), h - t * h]),
             ]
         )
-        return self.pixel_to_ground(border, ground_z_mm)
+
+    def ground_footprint(self, ground_z_mm: float = 0.0, steps: int = 8) -> np.ndarray:
+        """Outline (Mx3) of the image border on the plane ``z = ground_z_mm``."""
+        return self.pixel_to_ground(self.border_pixels(steps), ground_z_mm)
 
     @property
     def mm_per_px(self) -> float:
