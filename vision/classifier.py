@@ -196,6 +196,14 @@ def _session(model_path: Path, intra_op_threads: int) -> ort.InferenceSession:
         raise ContractError(f"{model_path}: onnxruntime cannot load it: {exc}") from None
 
 
+def _probabilities(x: np.ndarray) -> tuple[bool, np.ndarray]:
+    """Whether ``x`` holds probabilities over its axis 1 (finite, >= 0, summing to 1, to
+    float32 tolerance), and those sums."""
+    sums = x.sum(axis=1)
+    ok = bool(np.all(np.isfinite(x)) and np.all(x >= -1e-4) and np.allclose(sums, 1, atol=1e-3))
+    return ok, sums
+
+
 def _open(
     model_path: str | Path, metadata_path: str | Path | None, intra_op_threads: int, version: int
 ) -> tuple[Path, Path, dict[str, Any]]:
@@ -274,12 +282,8 @@ class Classifier:
                 f"{self.model_path}: output '{OUTPUT}' of a batch of 2 has shape {probs.shape}, "
                 f"expected (2, {k}) for classes {self.classes}"
             )
-        sums = probs.sum(axis=1)
-        if not (
-            np.all(np.isfinite(probs))
-            and np.all(probs >= -1e-4)
-            and np.allclose(sums, 1, atol=1e-3)
-        ):
+        ok, sums = _probabilities(probs)
+        if not ok:
             raise ContractError(
                 f"{self.model_path}: output '{OUTPUT}' must be probabilities (each row in [0, 1] "
                 f"summing to 1), got row sums {sums.tolist()}"
@@ -415,12 +419,8 @@ class PixelClassifier:
                 f"{w}] input has shape {list(scores.shape)}, expected {list(expected)} (classes "
                 f"{self.classes}, output_stride {s})"
             )
-        sums = scores.sum(axis=1)
-        if not (
-            np.all(np.isfinite(scores))
-            and np.all(scores >= -1e-4)
-            and np.allclose(sums, 1, atol=1e-3)
-        ):
+        ok, sums = _probabilities(scores)
+        if not ok:
             raise ContractError(
                 f"{self.model_path}: output '{SCORES_OUTPUT}' must be probabilities per pixel "
                 f"(in [0, 1], summing to 1 over axis 1), got sums in "
