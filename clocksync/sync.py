@@ -21,10 +21,11 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
-import time
+import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from clocksync import pc_clock
 from clocksync.estimator import ClockEstimate, Estimator, EstimatorConfig, Exchange
 from gateway.link import LinkError, PlcLink
 from gateway.plcmap import PlcMap, words_to_int
@@ -58,7 +59,12 @@ class ExchangeFailed(RuntimeError):
 
 
 class ClockSync:
-    """Runs exchanges over a :class:`PlcLink` and keeps the :class:`Estimator` up to date."""
+    """Runs exchanges over a :class:`PlcLink` and keeps the :class:`Estimator` up to date.
+
+    The PC side of every exchange is the running event loop's clock
+    (:func:`clocksync.pc_clock.now_ns`). ``rng`` draws the first token (default: an unseeded
+    ``random.Random``), so that a restarted gateway does not start from the token it left.
+    """
 
     def __init__(
         self,
@@ -66,13 +72,14 @@ class ClockSync:
         pmap: PlcMap,
         config: ClockSyncConfig | None = None,
         on_step: Callable[[], None] | None = None,
+        rng: random.Random | None = None,
     ) -> None:
         self.link = link
         self.map = pmap
         self.config = config or ClockSyncConfig()
         self.estimator = Estimator(self.config.estimator)
         self.on_step = on_step
-        self._token = int(time.monotonic_ns() // 1000) % 60000 + 1
+        self._token = (rng if rng is not None else random.Random()).randint(1, 60000)
         self.exchanges = 0
         self.failures = 0
         self.last_plc_us: int | None = None
@@ -92,7 +99,7 @@ class ClockSync:
         cur, _, _ = await self.link.read_timed(reply.address, 1)
         token = self._next_token(cur[0])
         async with self.link.exclusive() as raw:  # no other request between write and polls
-            t_write = time.monotonic_ns()
+            t_write = pc_clock.now_ns()
             await raw.write(m["ClockEchoRequest"].address, [token])
             lo = t_write
             deadline = t_write + int(self.config.max_exchange_s * 1e9)
@@ -136,7 +143,7 @@ class ClockSync:
     def estimate(self, now_ns: int | None = None) -> ClockEstimate:
         """The estimate and the verdict. Once bad, the uncertainty must fall below
         ``recover_fraction * bound_us`` before the verdict is good again."""
-        est = self.estimator.estimate(time.monotonic_ns() if now_ns is None else now_ns)
+        est = self.estimator.estimate(pc_clock.now_ns() if now_ns is None else now_ns)
         cfg = self.estimator.config
         if (
             est.valid

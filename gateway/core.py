@@ -25,7 +25,6 @@ import contextlib
 import json
 import logging
 import random
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +32,7 @@ from typing import Any
 import zenoh
 
 from clocksync.estimator import ClockEstimate
+from clocksync.pc_clock import now_ns, now_s
 from clocksync.sync import ClockSync
 from gateway import messages as m
 from gateway.config import GatewayConfig
@@ -142,7 +142,14 @@ class Counters:
 
 
 class Gateway:
-    """One unit's gateway. ``await gw.run()`` until cancelled (or ``gw.stop()``)."""
+    """One unit's gateway. ``await gw.run()`` until cancelled (or ``gw.stop()``).
+
+    Time is the running event loop's clock (:mod:`clocksync.pc_clock`: ``time.monotonic`` on an
+    ordinary loop, simulated time on a virtual-time one). ``rng`` draws the session id, the first
+    mailbox sequence number, the first manual-request id, the reconnection jitter and clock
+    sync's first token; it defaults to an unseeded ``random.Random`` (a seeded one makes a
+    virtual-time run reproducible).
+    """
 
     def __init__(
         self,
@@ -150,15 +157,17 @@ class Gateway:
         session: zenoh.Session,
         pmap: PlcMap | None = None,
         link: PlcLink | None = None,
+        rng: random.Random | None = None,
     ) -> None:
         self.config = config
         self.unit = config.unit
         self.session = session
         self.map = pmap or PlcMap.from_st(config.st_paths())
         self.link = link or PlcLink(config.modbus)
+        self.rng = rng if rng is not None else random.Random()
         g = config.gateway
         self.clock = ClockSync(
-            self.link, self.map, config.clocksync.to_config(), self._on_clock_step
+            self.link, self.map, config.clocksync.to_config(), self._on_clock_step, rng=self.rng
         )
         self.counters = Counters()
         self.targets: dict[int, Tracked] = {}
@@ -195,11 +204,11 @@ class Gateway:
         self._poll_every_s = self.scan_period_s * 0.25
         self._t_polled = 0.0
         self._link_down = asyncio.Event()
-        self.session_id = random.randint(1, 65535)
+        self.session_id = self.rng.randint(1, 65535)
         self.epoch = 0  # +1 at every detected PLC restart
-        self._mbx_seq = random.randint(1, 65535)
+        self._mbx_seq = self.rng.randint(1, 65535)
         self._heartbeat = 0
-        self._manual_id = random.randint(1, 65535)
+        self._manual_id = self.rng.randint(1, 65535)
         self._command_word = 0
         self._status: dict[str, Any] = {}
         self._clock_valid_written: int | None = None
@@ -325,7 +334,7 @@ class Gateway:
                         continue
                     except LinkError as exc:
                         logger.warning("PLC setup after connect failed: %s", exc)
-                await asyncio.sleep(backoff * random.uniform(0.8, 1.2))
+                await asyncio.sleep(backoff * self.rng.uniform(0.8, 1.2))
                 backoff = min(backoff * 2, g.backoff_max_ms / 1000.0)
                 continue
             await self._link_down.wait()
@@ -352,7 +361,7 @@ class Gateway:
         if self._lead_time_us is not None:
             await self._write_lead_times(self._lead_time_us)
         await self._write_actuator_timing()
-        self._session_written_ns = time.monotonic_ns()
+        self._session_written_ns = now_ns()
 
     def _session_check(self, echo: int, where: str) -> bool:
         """Every read of SessionEcho comes here. True when it revealed a PLC restart."""
@@ -373,7 +382,7 @@ class Gateway:
         logger.warning("PLC restart detected (%s): epoch %d", reason, self.epoch)
         self.clock.reset()
         self._clock_valid_written = None
-        now = time.monotonic_ns()
+        now = now_ns()
         margin = int(self.config.gateway.fire_margin_ms * 1e6)
         requeue = []
         gone: list[Tracked] = []
@@ -458,15 +467,13 @@ class Gateway:
             logger.warning(
                 "rejected target %d: lane %d >= %d", msg.id, msg.lane, self.config.gateway.lanes
             )
-            self._fate(
-                Tracked(msg, time.monotonic_ns()), m.Fate.INVALID, detail="lane out of range"
-            )
+            self._fate(Tracked(msg, now_ns()), m.Fate.INVALID, detail="lane out of range")
             return
         self.accept(msg)
 
     def accept(self, msg: m.TargetMessage) -> None:
         """Take one validated target message (also the entry point for in-process publishers)."""
-        now = time.monotonic_ns()
+        now = now_ns()
         t = self.targets.get(msg.id)
         if t is None and msg.id in self.finished:
             t = Tracked(msg, now, done=True)
@@ -538,7 +545,7 @@ class Gateway:
         """Publish a fate; ``sent`` (message, receipt ns) when it answers an older version than
         ``t.msg`` (a newer one arrived while its batch was in flight)."""
         msg, rx_ns = sent if sent is not None else (t.msg, t.t_rx_ns)
-        now = time.monotonic_ns()
+        now = now_ns()
         fm = m.FateMessage(
             unit=self.unit,
             id=msg.id,
@@ -575,7 +582,7 @@ class Gateway:
     def _build_batch(self, est: ClockEstimate, cancels_only: bool = False) -> list[BatchEntry]:
         g = self.config.gateway
         limit = min(g.batch_max, self._max_records)
-        now = time.monotonic_ns()
+        now = now_ns()
         margin = int(g.fire_margin_ms * 1e6)
         batch: list[BatchEntry] = []
         # records of a batch that never reached the PLC's list (overwritten before a scan
@@ -654,7 +661,7 @@ class Gateway:
                     self.counters.batch_retries += 1
                     await self._write_batch(w)
                     continue
-                now = time.monotonic()
+                now = now_s()
                 # the pending batch is consumed once a scan has started after its write: a
                 # write before that would overwrite it (the PLC reads its mailbox once a scan)
                 p = self._pending
@@ -703,7 +710,7 @@ class Gateway:
                     if now < t_poll:
                         await self._sleep_or_wake(t_poll - now)
                         continue
-                    self._t_polled = time.monotonic()
+                    self._t_polled = now_s()
                     await self._poll_pending()
                 elif self.queue or self._resend:
                     await asyncio.sleep(0.02)  # the scans above are O(queue): not too often
@@ -759,11 +766,11 @@ class Gateway:
             await self.link.write(addr, w.words)
             self._unanswered = None
             self._pending = w
-            w.t_written = time.monotonic()
+            w.t_written = now_s()
             return
         lo, count = self._result_block
         regs = await self.link.write_read(addr, w.words, lo, count)
-        t_answer = time.monotonic()  # the batch landed before this (pacing counts from here)
+        t_answer = now_s()  # the batch landed before this (pacing counts from here)
         self._unanswered = None
         view = RegisterView(self.map, {lo: regs})
         if self._result_view_restart(view, w.epoch):
@@ -800,7 +807,7 @@ class Gateway:
             self._pending = None
             self._resolve(p, res[2 : 2 + len(p.entries)])
             return
-        if time.monotonic() - p.t_written > self.config.gateway.result_timeout_ms / 1000.0:
+        if now_s() - p.t_written > self.config.gateway.result_timeout_ms / 1000.0:
             logger.warning(
                 "batch %d: no result within %.0f ms; retrying",
                 p.seq,
@@ -832,7 +839,7 @@ class Gateway:
             self._apply_result(e, code, b.attempts)
 
     def _expire_waiting(self, why: str) -> None:
-        now = time.monotonic_ns()
+        now = now_ns()
         margin = int(self.config.gateway.fire_margin_ms * 1e6)
         for tid in list(self.queue):
             t = self.targets.get(tid)
@@ -903,7 +910,7 @@ class Gateway:
         keep_ns = int(self.config.gateway.forget_after_s * 1e9)
         while True:
             await asyncio.sleep(0.1)
-            now = time.monotonic_ns()
+            now = now_ns()
             for t in list(self.targets.values()):
                 if t.in_plc and not t.queued and not t.inflight and t.msg.t_fire_ns + keep_ns < now:
                     t.in_plc = False
@@ -911,10 +918,7 @@ class Gateway:
 
     # ------------------------------------------------------------------ heartbeat / status
     async def _write_heartbeat(self) -> None:
-        if (
-            not self._session_confirmed
-            and time.monotonic_ns() - self._session_written_ns > 20_000_000
-        ):
+        if not self._session_confirmed and now_ns() - self._session_written_ns > 20_000_000:
             await self._write_session()
         self._heartbeat = self._heartbeat % 65535 + 1
         valid = 1 if self.clock.estimate().valid else 0
@@ -985,7 +989,7 @@ class Gateway:
         est = self.clock.estimate()
         return m.StatusMessage(
             unit=self.unit,
-            t_ns=time.monotonic_ns(),
+            t_ns=now_ns(),
             connected=self.ready.is_set(),
             plc_restarts=self.counters.plc_restarts,
             session=self.session_id,
@@ -1065,8 +1069,8 @@ class Gateway:
         """Wait until the PLC has run ``n`` more scans (its clock moved on), at most 0.5 s."""
         last = (await self._read(["PlcClockUs"])).get("PlcClockUs")
         seen = 0
-        deadline = time.monotonic() + 0.5
-        while seen < n and time.monotonic() < deadline:
+        deadline = now_s() + 0.5
+        while seen < n and now_s() < deadline:
             await asyncio.sleep(0.0005)
             now = (await self._read(["PlcClockUs"])).get("PlcClockUs")
             if now != last:
@@ -1102,8 +1106,8 @@ class Gateway:
         await self.link.write(
             req.address, [self._manual_id, MANUAL_KIND[body.kind], body.index, body.pulse_ms]
         )
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline:
+        deadline = now_s() + 1.0
+        while now_s() < deadline:
             view = await self._read(["ManualResult"])
             if view.get("ManualResult", 0) == self._manual_id:
                 return {

@@ -11,7 +11,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import struct
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -19,6 +18,8 @@ from typing import Literal
 from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.exceptions import ModbusException
 from pymodbus.framer import FramerType
+
+from clocksync.pc_clock import now_ns
 
 logger = logging.getLogger(__name__)
 
@@ -234,7 +235,8 @@ class PlcLink:
             return await self._read(address, count)
 
     async def read_timed(self, address: int, count: int) -> tuple[list[int], int, int]:
-        """Like :meth:`read`; also the PC monotonic ns just before sending and after the answer."""
+        """Like :meth:`read`; also the PC clock (the running loop's, ns) just before sending and
+        after the answer."""
         async with self._lock:
             return await self._read_timed(address, count)
 
@@ -285,7 +287,7 @@ class PlcLink:
 
     async def _read_timed(self, address: int, count: int) -> tuple[list[int], int, int]:
         client = self._client_or_fail()
-        t0 = time.monotonic_ns()
+        t0 = now_ns()
         if isinstance(client, _TcpMaster):
             try:
                 body = await client.request(
@@ -294,14 +296,14 @@ class PlcLink:
                 regs = _registers(body, count)
             except (TimeoutError, ModbusException, OSError) as exc:
                 raise self._fail(f"read {address}+{count}", exc) from None
-            return regs, t0, time.monotonic_ns()
+            return regs, t0, now_ns()
         try:
             rr = await client.read_holding_registers(
                 address, count=count, device_id=self.target.device_id
             )
         except (TimeoutError, ModbusException, OSError) as exc:
             raise self._fail(f"read {address}+{count}", exc) from None
-        t1 = time.monotonic_ns()
+        t1 = now_ns()
         if rr.isError():
             raise self._fail(f"read {address}+{count}", rr)
         return list(rr.registers), t0, t1
