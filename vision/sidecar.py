@@ -17,7 +17,19 @@ the machine allows, with the delays the paper measured; results are the same on 
 Time. Fire times are on the clock of the frames' exposure stamps, which on the machine is the PC
 monotonic clock. ``now`` is the newest exposure stamp plus the time spent since it arrived when
 ``clock="monotonic"``; with ``clock="frame"`` (simulated passes faster than real time) it is the
-newest exposure stamp.
+newest exposure stamp; with a callable ``clock`` (a virtual-time run, ``demo.virtual``) it is what
+the callable returns, ns on the frames' clock. In the frame-clock mode a result is released once
+``now`` has passed its exposure stamp plus its delay, checked at every frame (as the threaded mode
+polls its results at every frame).
+
+Observer. An optional ``observer`` sees what the pipeline decides, without changing it: each
+of its methods is called when the observer has it, with ``now_ns`` the sidecar's ``now``:
+
+- ``on_detections(result, object_ids, now_ns)``: a detection result (``FrameDetections``) given to
+  the tracker, ``object_ids`` what ``Tracker.add_detections`` returned for it;
+- ``on_tracker_events(events, now_ns)``: the ``TrackerEvents`` of each ``Tracker.update``;
+- ``on_messages(msgs, now_ns)``: the target messages of one control step (also when empty),
+  before they are published.
 """
 
 from __future__ import annotations
@@ -43,6 +55,8 @@ from vision.tracker.tracker import Tracker
 logger = logging.getLogger(__name__)
 
 Publisher = Callable[[TargetMessage], None]
+Clock = Callable[[], int]
+"""A clock: ns on the frames' exposure clock."""
 
 
 @dataclass
@@ -72,13 +86,16 @@ class Sidecar:
         Size of the frames relative to the calibrated cameras. Defaults to 1.
     detection : str
         ``"frame-clock"`` or ``"threaded"`` (see the module text). Defaults to ``"frame-clock"``.
-    clock : str
-        ``"frame"`` or ``"monotonic"``. Defaults to ``"frame"``.
+    clock : str or callable
+        ``"frame"``, ``"monotonic"`` or a callable returning ns on the frames' clock (see the
+        module text). Defaults to ``"frame"``.
     delay : DelayInjector
         Classification delay of the frame-clock mode. Defaults to the unit's ``[delays]``.
     first_target_id : int
         First target id. Defaults to one derived from the wall clock, so that a restarted sidecar
-        does not reuse ids within 2**32 targets.
+        does not reuse ids within 2**32 targets (give one for a reproducible run).
+    observer : object
+        Sees detections, tracker events and messages (see the module text). Defaults to none.
     """
 
     def __init__(
@@ -89,14 +106,15 @@ class Sidecar:
         tracker_config: TrackerConfig | None = None,
         camera_scale: float = 1.0,
         detection: str = "frame-clock",
-        clock: str = "frame",
+        clock: str | Clock = "frame",
         delay: DelayInjector | None = None,
         first_target_id: int | None = None,
+        observer: Any = None,
     ) -> None:
         if detection not in ("frame-clock", "threaded"):
             raise ValueError(f"detection = {detection!r}: expected 'frame-clock' or 'threaded'")
-        if clock not in ("frame", "monotonic"):
-            raise ValueError(f"clock = {clock!r}: expected 'frame' or 'monotonic'")
+        if not callable(clock) and clock not in ("frame", "monotonic"):
+            raise ValueError(f"clock = {clock!r}: expected 'frame', 'monotonic' or a callable")
         if not callable(getattr(detector, "detect_frame", None)):
             raise ValueError(f"detector = {detector!r}: expected an object with detect_frame()")
         if publish is not None and not callable(publish):
@@ -111,6 +129,10 @@ class Sidecar:
         self.detector = detector
         self.detection = detection
         self.clock = clock
+        self._clock_fn: Clock | None = clock if callable(clock) else None
+        self._on_detections = getattr(observer, "on_detections", None)
+        self._on_tracker_events = getattr(observer, "on_tracker_events", None)
+        self._on_messages = getattr(observer, "on_messages", None)
         self.delay = delay if delay is not None else DelayInjector.from_config(unit_config.delays)
         self.counters = SidecarCounters()
         self._pending: list[tuple[int, int, FrameDetections]] = []  # (release ns, seq, result)
@@ -128,7 +150,7 @@ class Sidecar:
             "sidecar started: unit %s, detection %s, clock %s, first target id %d",
             unit_config.unit.name,
             detection,
-            clock,
+            clock if isinstance(clock, str) else "injected",
             first_target_id,
         )
 
@@ -145,6 +167,9 @@ class Sidecar:
         self.close()
 
     def now_ns(self) -> int:
+        """The sidecar's ``now``, ns on the frames' clock (see the module text)."""
+        if self._clock_fn is not None:
+            return int(self._clock_fn())
         if self.clock == "frame":
             return self._last_frame_ns
         return self._last_frame_ns + (time.monotonic_ns() - self._last_arrival_ns)
@@ -163,12 +188,15 @@ class Sidecar:
             return []
         self.counters.frames += 1
         self._last_frame_ns = max(self._last_frame_ns, int(frame.t_exposure_ns))
-        self._last_arrival_ns = time.monotonic_ns()
+        if self.clock == "monotonic":
+            self._last_arrival_ns = time.monotonic_ns()
         if frame.camera_id == self.tracker.detection_camera_id:
             self._detect(frame)
         for result in self._ready():
             self.counters.results += 1
-            self.tracker.add_detections(result)
+            ids = self.tracker.add_detections(result)
+            if self._on_detections is not None:
+                self._on_detections(result, ids, self.now_ns())
         return self._control()
 
     def _detect(self, frame: Any) -> None:
@@ -188,7 +216,7 @@ class Sidecar:
         if self._service is not None:
             return self._service.poll()
         out = []
-        now = self._last_frame_ns
+        now = self.now_ns()
         while self._pending and self._pending[0][0] <= now:
             out.append(heapq.heappop(self._pending)[2])
         return out
@@ -196,6 +224,8 @@ class Sidecar:
     def _control(self) -> list[TargetMessage]:
         now = self.now_ns()
         ev = self.tracker.update(now)
+        if self._on_tracker_events is not None:
+            self._on_tracker_events(ev, now)
         msgs: list[TargetMessage] = []
         for oid in ev.dropped:
             if not self.control.is_done(oid):
@@ -208,6 +238,8 @@ class Sidecar:
         crops = self.tracker.crop_zones()
         for w in self.tracker.weed_states():
             msgs += self.control.plan(w, velocity, now, crops)
+        if self._on_messages is not None:
+            self._on_messages(msgs, now)
         for m in msgs:
             self.counters.by_action[m.action.value] = (
                 self.counters.by_action.get(m.action.value, 0) + 1
