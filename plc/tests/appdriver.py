@@ -33,6 +33,8 @@ MR_NONE, MR_RUNNING, MR_DONE, MR_MODE, MR_MOVING, MR_PENDING, MR_INVALID, MR_BUS
     range(9)
 )
 MODE_SAFE, MODE_AUTO, MODE_MANUAL = 0, 1, 2
+# E_TargetOutcome codes (OutcomeRing entries)
+OC_NONE, OC_FIRED, OC_MISSED, OC_CLEARED = range(4)
 CMD_ACK, CMD_AUTO, CMD_MANUAL, CMD_SAFE = 1, 2, 4, 8
 COUNTERS = ("accepted", "updated", "cancelled", "fired", "missed", "late", "rejected")
 SIGNED = {"SINT", "INT", "DINT", "LINT"}
@@ -206,6 +208,23 @@ class AppPlc:
     def counters(self, list_index: int) -> dict[str, int]:
         c = self.read("ListCounters")
         return dict(zip(COUNTERS, c[7 * list_index : 7 * list_index + 7], strict=True))
+
+    def outcomes(self) -> tuple[int, list[tuple[int, int, int, int]]]:
+        """OutcomeRing as the gateway reads it: (outcomes since start, the entries the ring
+        still holds, oldest first, each (outcome code, list, id, PLC us))."""
+        g = self.rt.get
+        size, header, entry = g("OutcomeRingSize"), g("OutcomeHeaderWords"), g("OutcomeEntryWords")
+        words = self.read("OutcomeRing")
+        total = (words[0] << 16) | words[1]
+        held = min(total, size)
+        out = []
+        for k in range(held):
+            e = (words[2] - held + k) % size
+            w = words[header + e * entry : header + (e + 1) * entry]
+            t = (w[4] << 48) | (w[5] << 32) | (w[6] << 16) | w[7]
+            t -= (1 << 64) if t >= 1 << 63 else 0
+            out.append((w[0], w[1], (w[2] << 16) | w[3], t))
+        return total, out
 
     def mode(self) -> int:
         return self.read1("Mode")

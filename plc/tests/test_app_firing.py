@@ -10,12 +10,17 @@ from plc.tests.appdriver import (
     ACCEPTED,
     BUSY,
     CANCELLED,
+    CMD_MANUAL,
+    CMD_SAFE,
     DUPLICATE,
     FRONT,
     FULL,
     INVALID,
     LATE,
     NOT_AUTO,
+    OC_CLEARED,
+    OC_FIRED,
+    OC_MISSED,
     REAR,
     SPRAY,
     UPDATED,
@@ -303,3 +308,73 @@ def test_never_fired_late_after_an_overrun(auto: AppPlc) -> None:
     auto.scan(100)
     assert auto.counters(FRONT)["fired"] == 1
     assert auto.read("ShotCount")[0] == 0 and auto.read("ShotCount")[1] == 1
+
+
+def test_outcome_ring_reports_fired_missed_and_cleared_by_id(auto: AppPlc) -> None:
+    """Every target that leaves a list by firing, by MISSED or by a SAFE clear appears once in
+    OutcomeRing with its id, list and the PLC clock of that scan; a CANCEL (answered in the
+    mailbox) does not."""
+    assert auto.outcomes() == (0, [])
+    now = auto.clock_us()
+    res = auto.transact(
+        [
+            add(SPRAY, 501, now + 20_000, 2, 20),
+            add(FRONT, 502, now + 30_000, 4),
+            add(REAR, 503, now + 40_000, 5),
+            add(REAR, 504, now + 900_000, 6),
+            add(SPRAY, 505, now + 900_000, 7, 20),
+        ]
+    )
+    assert res == [ACCEPTED] * 5
+    t_spray = _fire_scan(auto, "NozzleValve", 2, 100)
+    t_front = _fire_scan(auto, "CylinderValve", 4, 100)
+    assert auto.outcomes() == (
+        2,
+        [(OC_FIRED, SPRAY, 501, t_spray), (OC_FIRED, FRONT, 502, t_front)],
+    )
+    assert auto.transact([cancel(REAR, 503)]) == [CANCELLED]
+    # MANUAL: a due target cannot fire; FireToleranceUs after its trigger it is MISSED
+    auto.write("LeadTimeUs", [0, 0, 0])
+    now = auto.clock_us()
+    assert auto.transact([add(FRONT, 506, now + 30_000, 0)]) == [ACCEPTED]
+    auto.command(CMD_MANUAL)
+    assert auto.mode() == 2
+    auto.scan_until(lambda: auto.outcomes()[0] == 3, 100)
+    total, entries = auto.outcomes()
+    code, lst, tid, t_missed = entries[-1]
+    assert (code, lst, tid) == (OC_MISSED, FRONT, 506)
+    assert now + 30_000 + TOLERANCE_US < t_missed <= now + 30_000 + TOLERANCE_US + SCAN_US
+    # SAFE: every pending target CLEARED, in the scan that went SAFE
+    auto.write("CommandWord", CMD_SAFE)
+    auto.scan(1)
+    t_safe = auto.clock_us()
+    assert auto.mode() == 0
+    total, entries = auto.outcomes()
+    assert total == 5
+    assert sorted(entries[3:]) == [
+        (OC_CLEARED, REAR, 504, t_safe),
+        (OC_CLEARED, SPRAY, 505, t_safe),
+    ]
+    c = auto.counters(REAR)
+    assert (c["fired"], c["missed"], c["cancelled"]) == (0, 1, 1)  # a clear counts as missed
+    assert [e[2] for e in entries] == [501, 502, 506, 504, 505]  # no id twice, no cancelled one
+
+
+def test_outcome_ring_keeps_the_newest_and_counts_all(auto: AppPlc) -> None:
+    """More outcomes than the ring holds: the count goes on, the ring keeps the newest
+    OutcomeRingSize, oldest first from the entry written next."""
+    size = auto.rt.get("OutcomeRingSize")
+    now = auto.clock_us()
+    n = 0
+    for burst in range(3):  # 3 x 9 nozzles, each 30 ms apart: 27 fired
+        t = now + 10_000 + burst * 30_000
+        records = [add(SPRAY, 600 + n + k, t, k, 5) for k in range(9)]
+        assert auto.transact(records) == [ACCEPTED] * 9
+        n += 9
+    auto.scan_until(lambda: auto.outcomes()[0] == n, 200)
+    total, entries = auto.outcomes()
+    assert total == n > size
+    assert len(entries) == size
+    assert [e[2] for e in entries] == list(range(600 + n - size, 600 + n))
+    assert all(e[0] == OC_FIRED and e[1] == SPRAY for e in entries)
+    assert auto.read("OutcomeRing")[2] == n % size

@@ -28,6 +28,9 @@ def test_array_bounds_match_the_parameters(plc: AppPlc) -> None:
         "MbxRecordWords"
     )
     assert len(rt.get("MbxResult")) == rt.get("MbxHeaderWords") + records
+    ring = rt.get("OutcomeHeaderWords") + rt.get("OutcomeRingSize") * rt.get("OutcomeEntryWords")
+    assert len(rt.get("OutcomeRing")) == ring
+    assert ring <= 125  # the gateway reads the whole ring in one FC3 (one consistent snapshot)
 
 
 def test_task_interval_matches_the_parameter(plc: AppPlc) -> None:

@@ -33,6 +33,10 @@ IF TEST('RegisterCodes') THEN
     Ok := AssertEquals_WORD(Expected := 3, Actual := F_FaultCode(Value := FLT_HEARTBEAT), Message := 'HEARTBEAT');
     Ok := AssertEquals_WORD(Expected := 6, Actual := F_FaultCode(Value := FLT_SENSOR_TIMEOUT), Message := 'SENSOR_TIMEOUT');
     Ok := AssertEquals_WORD(Expected := 8, Actual := F_ManualResultCode(Value := MR_ABORTED), Message := 'ABORTED');
+    Ok := AssertEquals_WORD(Expected := 0, Actual := F_TargetOutcomeCode(Value := OC_NONE), Message := 'outcome NONE');
+    Ok := AssertEquals_WORD(Expected := 1, Actual := F_TargetOutcomeCode(Value := OC_FIRED), Message := 'FIRED');
+    Ok := AssertEquals_WORD(Expected := 2, Actual := F_TargetOutcomeCode(Value := OC_MISSED), Message := 'MISSED');
+    Ok := AssertEquals_WORD(Expected := 3, Actual := F_TargetOutcomeCode(Value := OC_CLEARED), Message := 'CLEARED');
     TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK

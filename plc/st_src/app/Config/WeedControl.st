@@ -48,6 +48,9 @@ CONFIGURATION WeedControl
         ManualKindNozzle : WORD := 2;
         ManualKindRank : WORD := 3;
         CountersPerList : INT := 7;         (* ListCounters: accepted, updated, cancelled, fired, missed, late, rejected *)
+        OutcomeRingSize : INT := 15;        (* entries of OutcomeRing, the last outcomes (fired, missed, cleared) by target id: 3 + 15 * 8 = 123 registers, one FC3 read (limit 125), so the gateway always reads a consistent ring. At the gateway's 100 ms status period it carries 150 outcomes/s; beyond that the gateway loses some (it counts them; the PLC's ListCounters stay exact); a SAFE clear of more than 15 targets always overflows it. Each outcome costs one entry (11 word writes) in its scan; a scan without one costs nothing *)
+        OutcomeHeaderWords : INT := 3;      (* outcomes since start (UDINT, 2 words), entry written next *)
+        OutcomeEntryWords : INT := 8;       (* outcome, list, id (2), PLC time us (4) *)
     END_VAR
 
     (* ===================== GVL_Io ===================== *)
@@ -92,6 +95,7 @@ CONFIGURATION WeedControl
         LastFault AT %QW21 : WORD;          (* last fault latched, kept after acknowledge *)
         ManualResult AT %QW22 : T_ManualResult;    (* [0] request id, [1] E_ManualResult code *)
         PendingCount AT %QW24 : T_ListWords;     (* pending targets per list *)
+        OutcomeRing AT %QW32 : T_OutcomeRing;    (* [0..1] outcomes since start (UDINT), [2] entry written next, then 15 entries of 8 words from [3]: outcome (E_TargetOutcome), list, id (2), PLC time us (4) *)
         ScanTimeUs AT %MD16 : DINT;         (* PLC clock at the end minus at the start of the last scan *)
         ListCounters AT %MD20 : T_ListCounters;    (* 7 per list: accepted, updated, cancelled, fired, missed, late, rejected *)
         ShotCount AT %MD48 : T_ShotCounts;       (* shots per actuator: cylinders 0..17, nozzles 18..26 *)

@@ -3,13 +3,16 @@
    A due target that could not fire in time is MISSED (counted, removed, never fired) as soon as
    NowUs > FireUs - LeadUs + ToleranceUs; before that it fires when Enabled (AUTO) and its actuator
    is READY: the shot starts now, the actual firing time and delay are recorded, the id is
-   remembered.
+   remembered. Either way the target's outcome (FIRED or MISSED, this scan's clock) goes into the
+   outcome ring (F_OutcomeAppend).
    Returns the number of targets fired in this scan. Costs nothing while nothing is due
    (Lists[ListIndex].NextFireUs), one pass over the list otherwise. *)
 FUNCTION F_ListFire : INT
 VAR_IN_OUT
     Lists : T_Lists;
     Banks : T_Banks;     (* Banks[ListIndex]: the actuators of that list *)
+    Outcomes : T_OutcomeRing;   (* OutcomeRing *)
+    OutcomeLog : ST_OutcomeLog;
 END_VAR
 VAR_INPUT
     ListIndex : INT;    (* 0 front, 1 rear, 2 spray *)
@@ -23,6 +26,9 @@ VAR_INPUT
     NozzleMinOffUs : LINT;
     Capacity : INT;         (* ListCapacity *)
     RingSize : INT;         (* RecentIdCount *)
+    OutcomeSize : INT;      (* OutcomeRingSize *)
+    OutcomeHeaderWords : INT;
+    OutcomeEntryWords : INT;
 END_VAR
 VAR
     i : INT;
@@ -33,6 +39,7 @@ VAR
     RecoverUs : LINT;
     Started : BOOL;
     Removed : BOOL;
+    Count : UDINT;
 END_VAR
 Fired := 0;
 IF Lists[ListIndex].PendingCount > 0 AND NowUs >= Lists[ListIndex].NextFireUs - LeadUs THEN
@@ -45,6 +52,10 @@ IF Lists[ListIndex].PendingCount > 0 AND NowUs >= Lists[ListIndex].NextFireUs - 
                 IF NowUs > TriggerUs + ToleranceUs THEN
                     (* too late to fire: never fired late *)
                     Lists[ListIndex].Missed := Lists[ListIndex].Missed + 1;
+                    Count := F_OutcomeAppend(Ring := Outcomes, Log := OutcomeLog, Outcome := OC_MISSED,
+                        ListIndex := ListIndex, Id := Lists[ListIndex].Slot[i].Id, EventUs := NowUs,
+                        RingSize := OutcomeSize, HeaderWords := OutcomeHeaderWords,
+                        EntryWords := OutcomeEntryWords);
                     Removed := F_ListRemove(Lists := Lists, ListIndex := ListIndex, SlotIndex := i, RingSize := RingSize);
                 ELSIF Enabled THEN
                     IF IsSpray THEN
@@ -62,6 +73,10 @@ IF Lists[ListIndex].PendingCount > 0 AND NowUs >= Lists[ListIndex].NextFireUs - 
                     Lists[ListIndex].LastFiredId := Lists[ListIndex].Slot[i].Id;
                     Lists[ListIndex].LastFiredUs := NowUs;
                     Lists[ListIndex].LastFiredDelayUs := NowUs - TriggerUs;
+                    Count := F_OutcomeAppend(Ring := Outcomes, Log := OutcomeLog, Outcome := OC_FIRED,
+                        ListIndex := ListIndex, Id := Lists[ListIndex].Slot[i].Id, EventUs := NowUs,
+                        RingSize := OutcomeSize, HeaderWords := OutcomeHeaderWords,
+                        EntryWords := OutcomeEntryWords);
                     Removed := F_ListRemove(Lists := Lists, ListIndex := ListIndex, SlotIndex := i, RingSize := RingSize);
                     Fired := Fired + 1;
                 END_IF;

@@ -5,6 +5,7 @@
         sequencing (ON -> RECOVER -> READY, sensor timeouts);
      3. mode manager (faults, acknowledge, mode requests); SAFE: lists cleared, valves off;
      4. mailbox batch (at most one per scan), then firing of the due targets of the 3 lists;
+        every target that fires, is missed or cleared goes into OutcomeRing (F_OutcomeAppend);
      5. manual valve checks;
      6. outputs (all off unless AUTO or MANUAL), diagnostics.
    Lists and actuator states are arrays of structs (MatIEC rejects arrays of FB instances):
@@ -17,6 +18,9 @@ VAR_EXTERNAL CONSTANT
     ListCapacity : INT;
     RecentIdCount : INT;
     CountersPerList : INT;
+    OutcomeRingSize : INT;
+    OutcomeHeaderWords : INT;
+    OutcomeEntryWords : INT;
     MaxLeadTimeUs : DINT;
     FireToleranceUs : LINT;
     CylExtendDefaultMs : INT;
@@ -77,6 +81,7 @@ VAR_EXTERNAL
     LastFault : WORD;
     ManualResult : T_ManualResult;
     PendingCount : T_ListWords;
+    OutcomeRing : T_OutcomeRing;
     ScanTimeUs : DINT;
     ListCounters : T_ListCounters;
     ShotCount : T_ShotCounts;
@@ -92,6 +97,7 @@ VAR
     Lists : T_Lists;   (* front, rear, spray *)
     Banks : T_Banks;         (* actuators of each list, index = lane *)
     Timing : T_Timings;  (* effective timing of this scan *)
+    OutcomeLog : ST_OutcomeLog;     (* state of OutcomeRing *)
     Heartbeat : FB_Heartbeat;
     ModeManager : FB_ModeManager;
     Mailbox : FB_Mailbox;
@@ -180,7 +186,10 @@ OutputsEnabled := ModeManager.ModeNow <> MODE_SAFE;
 IF NOT OutputsEnabled THEN
     FOR b := 0 TO ListCount - 1 DO
         IF Lists[b].PendingCount > 0 THEN
-            Cleared := F_ListClear(Lists := Lists, ListIndex := b, Capacity := ListCapacity, RingSize := RecentIdCount);
+            Cleared := F_ListClear(Lists := Lists, Outcomes := OutcomeRing, OutcomeLog := OutcomeLog,
+                ListIndex := b, NowUs := NowUs, Capacity := ListCapacity, RingSize := RecentIdCount,
+                OutcomeSize := OutcomeRingSize, OutcomeHeaderWords := OutcomeHeaderWords,
+                OutcomeEntryWords := OutcomeEntryWords);
         END_IF;
         FOR k := 0 TO LanesPerRank - 1 DO
             Cut := F_ActuatorOff(Banks := Banks, BankIndex := b, Lane := k, NowUs := NowUs, SensorTimeoutUs := SensorTimeoutUs);
@@ -196,11 +205,13 @@ Mailbox(Request := MbxRequest, Result := MbxResult, Lists := Lists, Banks := Ban
     MbxRecordWords := MbxRecordWords, MbxOpAdd := MbxOpAdd, MbxOpUpdate := MbxOpUpdate,
     MbxOpCancel := MbxOpCancel, SprayMaxMs := SprayMaxMs, MaxAheadUs := MaxAheadUs);
 FOR b := 0 TO ListCount - 1 DO
-    Fired := F_ListFire(Lists := Lists, Banks := Banks, ListIndex := b, NowUs := NowUs,
+    Fired := F_ListFire(Lists := Lists, Banks := Banks, Outcomes := OutcomeRing,
+        OutcomeLog := OutcomeLog, ListIndex := b, NowUs := NowUs,
         LeadUs := Timing[b].LeadUs, ToleranceUs := FireToleranceUs, Enabled := IsAuto,
         IsSpray := b = ListCount - 1, CylExtendUs := Timing[b].ExtendUs,
         CylRetractUs := Timing[b].RecoverUs, NozzleMinOffUs := Timing[b].RecoverUs,
-        Capacity := ListCapacity, RingSize := RecentIdCount);
+        Capacity := ListCapacity, RingSize := RecentIdCount, OutcomeSize := OutcomeRingSize,
+        OutcomeHeaderWords := OutcomeHeaderWords, OutcomeEntryWords := OutcomeEntryWords);
 END_FOR;
 AnyPending := Lists[0].PendingCount > 0 OR Lists[1].PendingCount > 0 OR Lists[2].PendingCount > 0;
 
