@@ -1,9 +1,17 @@
-"""The Modbus link to one PLC: TCP or RTU (pyserial), one request at a time, typed errors.
+"""The Modbus link to one PLC: TCP, RTU (pyserial) or in process, one request at a time, typed
+errors.
 
 Every request goes through :class:`PlcLink` which serialises them with an asyncio lock (RTU
 cannot interleave; on TCP it keeps clocksync's timing clean) and turns every pymodbus failure
 into :class:`LinkError`. Reconnection (with backoff) is the caller's loop: ``await link.connect()``
 until it returns True.
+
+The in-process transport (``ModbusTarget(kind="inproc", handler=...)``) hands each request PDU to
+a Modbus application layer in the same process (the soft PLC's
+``plc.runtime.modbus_pdu.PduHandler``) after half the round trip ``latency_s`` on the event loop's
+clock and returns its answer after the other half: a virtual-time run (``demo.virtual``) then
+drives the same link code, exclusive sections and error handling as a TCP link, on simulated
+time.
 """
 
 from __future__ import annotations
@@ -12,8 +20,8 @@ import asyncio
 import logging
 import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import dataclass, field
+from typing import Any, Literal
 
 from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.exceptions import ModbusException
@@ -30,17 +38,28 @@ class LinkError(ConnectionError):
 
 @dataclass(frozen=True)
 class ModbusTarget:
-    kind: Literal["tcp", "rtu"] = "tcp"
+    """Where the PLC is.
+
+    ``kind`` ``"tcp"`` (``host``, ``port``), ``"rtu"`` (``device``, ``baudrate``) or ``"inproc"``:
+    ``handler`` is an object with ``handle(pdu: bytes) -> bytes`` (a Modbus application layer in
+    this process), reached after ``latency_s`` / 2 each way (s, on the event loop's clock).
+    """
+
+    kind: Literal["tcp", "rtu", "inproc"] = "tcp"
     host: str = "127.0.0.1"
     port: int = 5020
     device: str = ""
     baudrate: int = 115200
     device_id: int = 1
     timeout_s: float = 0.2
+    handler: Any = field(default=None, compare=False, repr=False)
+    latency_s: float = 150e-6
 
     def describe(self) -> str:
         if self.kind == "tcp":
             return f"modbus tcp {self.host}:{self.port} id {self.device_id}"
+        if self.kind == "inproc":
+            return f"modbus in process ({self.latency_s * 1e6:.0f} us round trip)"
         return f"modbus rtu {self.device} {self.baudrate} baud id {self.device_id}"
 
     @classmethod
@@ -93,7 +112,34 @@ class _TcpProtocol(asyncio.Protocol):
             w.set_exception(OSError("connection closed by the PLC"))
 
 
-class _TcpMaster:
+class _PduMaster:
+    """A master that sends one PDU and returns the answer's PDU (``request``); :class:`PlcLink`
+    builds the PDUs itself for these (pymodbus' serial client has its own methods)."""
+
+    connected: bool
+
+    async def connect(self) -> bool:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    async def request(self, device_id: int, pdu: bytes) -> bytes:
+        """Send one PDU, return the answer's PDU (raises ModbusException, OSError, TimeoutError)."""
+        raise NotImplementedError
+
+
+def _check_answer(pdu: bytes, body: bytes) -> None:
+    """Raise ModbusException for an exception answer or an answer to another function code."""
+    if not body:
+        raise ModbusException("empty answer")
+    if body[0] == pdu[0] | 0x80:
+        raise ModbusException(f"exception {body[1] if len(body) > 1 else '?'}")
+    if body[0] != pdu[0]:
+        raise ModbusException(f"answer function code {body[0]}, expected {pdu[0]}")
+
+
+class _TcpMaster(_PduMaster):
     """A lean Modbus TCP master: one request at a time, transaction ids checked.
 
     pymodbus' client spends about 170 us of CPU per request (transaction manager, PDU classes,
@@ -148,15 +194,48 @@ class _TcpMaster:
             body = frame[7:]
             if r_tid != tid or r_pid != 0:
                 raise ModbusException(f"answer to transaction {r_tid}, expected {tid}")
-            if body[0] == pdu[0] | 0x80:
-                raise ModbusException(f"exception {body[1] if len(body) > 1 else '?'}")
-            if body[0] != pdu[0]:
-                raise ModbusException(f"answer function code {body[0]}, expected {pdu[0]}")
+            _check_answer(pdu, body)
             ok = True
             return body
         finally:
             timer.cancel()
             p.waiter = None
+            if not ok:
+                self.close()
+
+
+class _InprocMaster(_PduMaster):
+    """The in-process transport (see the module text): ``handler.handle(pdu)`` half a round trip
+    after the request, its answer half a round trip later. A request cancelled on the way is
+    either not served (first half) or served with its answer lost (second half), as on a wire;
+    any failure closes the connection, as the TCP master does."""
+
+    def __init__(self, handler: Any, latency_s: float) -> None:
+        if not callable(getattr(handler, "handle", None)):
+            raise ValueError(f"inproc Modbus target: handler {handler!r} has no handle(pdu)")
+        self.handler = handler
+        self.half_s = latency_s / 2.0
+        self.connected = False
+
+    async def connect(self) -> bool:
+        self.connected = True
+        return True
+
+    def close(self) -> None:
+        self.connected = False
+
+    async def request(self, device_id: int, pdu: bytes) -> bytes:
+        if not self.connected:
+            raise ModbusException("not connected")
+        ok = False
+        try:
+            await asyncio.sleep(self.half_s)
+            body = self.handler.handle(bytes(pdu))
+            await asyncio.sleep(self.half_s)
+            _check_answer(pdu, body)
+            ok = True
+            return body
+        finally:
             if not ok:
                 self.close()
 
@@ -177,7 +256,7 @@ class PlcLink:
 
     def __init__(self, target: ModbusTarget) -> None:
         self.target = target
-        self._client: AsyncModbusSerialClient | _TcpMaster | None = None
+        self._client: AsyncModbusSerialClient | _PduMaster | None = None
         self._lock = asyncio.Lock()
         self.requests = 0
         self.failures = 0
@@ -186,10 +265,12 @@ class PlcLink:
     def connected(self) -> bool:
         return self._client is not None and bool(self._client.connected)
 
-    def _make_client(self) -> AsyncModbusSerialClient | _TcpMaster:
+    def _make_client(self) -> AsyncModbusSerialClient | _PduMaster:
         t = self.target
         if t.kind == "tcp":
             return _TcpMaster(t.host, t.port, t.timeout_s)
+        if t.kind == "inproc":
+            return _InprocMaster(t.handler, t.latency_s)
         return AsyncModbusSerialClient(
             t.device,
             framer=FramerType.RTU,
@@ -245,7 +326,7 @@ class PlcLink:
         async with self._lock:
             client = self._client_or_fail()
             try:
-                if isinstance(client, _TcpMaster):
+                if isinstance(client, _PduMaster):
                     body = await client.request(
                         self.target.device_id, struct.pack(">BHH", 1, address, count)
                     )
@@ -274,7 +355,7 @@ class PlcLink:
         async with self._lock:
             return await self._write_read(write_address, values, read_address, count)
 
-    def _client_or_fail(self) -> AsyncModbusSerialClient | _TcpMaster:
+    def _client_or_fail(self) -> AsyncModbusSerialClient | _PduMaster:
         client = self._client
         if client is None or not client.connected:
             raise LinkError(f"{self.target.describe()}: not connected")
@@ -288,7 +369,7 @@ class PlcLink:
     async def _read_timed(self, address: int, count: int) -> tuple[list[int], int, int]:
         client = self._client_or_fail()
         t0 = now_ns()
-        if isinstance(client, _TcpMaster):
+        if isinstance(client, _PduMaster):
             try:
                 body = await client.request(
                     self.target.device_id, struct.pack(">BHH", 3, address, count)
@@ -310,7 +391,7 @@ class PlcLink:
 
     async def _write(self, address: int, values: Sequence[int]) -> None:
         client = self._client_or_fail()
-        if isinstance(client, _TcpMaster):
+        if isinstance(client, _PduMaster):
             words = [int(v) & 0xFFFF for v in values]
             n = len(words)
             try:
@@ -335,7 +416,7 @@ class PlcLink:
     ) -> list[int]:
         client = self._client_or_fail()
         what = f"write {write_address}+{len(values)} read {read_address}+{count}"
-        if isinstance(client, _TcpMaster):
+        if isinstance(client, _PduMaster):
             words = [int(v) & 0xFFFF for v in values]
             n = len(words)
             pdu = struct.pack(

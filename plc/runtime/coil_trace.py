@@ -10,7 +10,8 @@ one object per transition::
 ``t_plc_us`` is the PLC clock (``SOFTPLC_CLOCK_US``) at the end of the scan that published the
 change, which is when a real PLC's output card switches; ``t_mono_ns`` is the host's monotonic
 clock at that moment (``time.monotonic_ns()``, the same clock in every process of the machine), the
-physical time a simulator plays the output at. ``coil`` is the Modbus coil address.
+physical time a simulator plays the output at (a virtual-time run gives the trace its simulated PC
+clock instead: ``clock``). ``coil`` is the Modbus coil address.
 """
 
 from __future__ import annotations
@@ -63,10 +64,19 @@ class CoilTrace:
     sink
         A path (the file is created, one JSON object per line, flushed per scan with changes)
         or a callable taking each transition dict.
+    clock
+        The PC clock of ``t_mono_ns``, a callable returning ns. Defaults to
+        ``time.monotonic_ns``.
     """
 
-    def __init__(self, rt: Any, sink: str | Path | Callable[[dict[str, Any]], None]) -> None:
+    def __init__(
+        self,
+        rt: Any,
+        sink: str | Path | Callable[[dict[str, Any]], None],
+        clock: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
         self._rt = rt
+        self._clock = clock
         self._names = coil_names(rt)
         if not self._names:
             raise ValueError("coil trace: the program has no located %QX BOOL output")
@@ -94,7 +104,7 @@ class CoilTrace:
             if v != self._last[i]:
                 if t_us is None:
                     t_us = int(self._rt.plc_clock_us())
-                    t_ns = time.monotonic_ns()
+                    t_ns = self._clock()
                 self._last[i] = v
                 self._emit(
                     {
