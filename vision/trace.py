@@ -223,6 +223,7 @@ class PassTrace:
     target_object: dict[int, int] = field(default_factory=dict)  # target id -> object id
     decisions: dict[int, list[DecisionRecord]] = field(default_factory=dict)  # object id ->
     delays_ns: dict[str, int] = field(default_factory=dict)  # list -> fire-to-ground delay
+    _seen: dict[int, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.controller is not None and not self.delays_ns:
@@ -364,7 +365,10 @@ class PassTrace:
         get = getattr(self.controller, "decision_of", None)
         if get is None:
             return None
-        d = get(oid)
+        return self._record(get(oid))
+
+    @staticmethod
+    def _record(d: Any) -> DecisionRecord | None:
         if d is None:
             return None
         return DecisionRecord(
@@ -379,10 +383,14 @@ class PassTrace:
         """Record the controller's decision of every live weed object when it changed."""
         if self.controller is None or getattr(self.controller, "decision_of", None) is None:
             return
+        get = self.controller.decision_of
         for oid in self._live_weeds():
-            d = self._decision(oid)
-            if d is None:
-                continue
+            raw = get(oid)
+            if raw is None or raw is self._seen.get(oid):
+                continue  # the controller's decision object is the one seen last time
+            self._seen[oid] = raw
+            d = self._record(raw)
+            assert d is not None
             hist = self.decisions.setdefault(oid, [])
             if hist and (hist[-1].kind, hist[-1].target_id) == (d.kind, d.target_id):
                 continue
