@@ -544,7 +544,7 @@ class _Context:
                 "loss budget: %d camera-1 frames without recorded truth (projected)", len(projected)
             )
         self.owner = {o: c.most_common(1)[0][0] for o, c in per_object.items()}
-        self.cls_of: dict[int, str] = {}
+        self.cls_of: dict[int, str] = {s.plant_id: s.cls for s in world.plants_passed()}
         self.visible: dict[int, tuple[int, float]] = {}  # plant -> (frames, best visibility)
         for truth in trace.truth.values():
             for p in truth:

@@ -398,3 +398,32 @@ def test_budget_of_a_report_without_trace_is_untraced(case, world):
     lb = loss_budget(world, rep, None)
     assert not lb.traced
     assert {w.outcome for w in lb.weeds} == {"treated", "outside_view", "untraced"}
+
+
+def test_frames_without_recorded_truth_use_the_projected_plants(cfg):
+    """A trace recorded without camera 1's truth (an observer alone, no watched source): the
+    detections are tied to the plants projected into the frame at its exposure."""
+    weed = _plant(1, 400.0, 20.0)
+    scenario = Scenario(seed=12, distance_m=1.6, scale=0.25, weed_density_per_m2=0.0,
+                        crop_missing_prob=1.0, speed={"speed_mps": SPEED_MPS})  # fmt: skip
+    world = World(cfg, scenario, extra_plants=[weed])
+    cam1 = cfg.detection_camera.id
+    trace = PassTrace()
+    for k in range(10, 22):  # camera 1 sees the weed whole at about 0.6..1.0 s
+        t, _, _, stamp = world.exposure(cam1, k)
+        frame = world.render_frame(cam1, k, t, stamp)
+        seen = [p for p in frame.truth.plants if p.plant_id == weed.plant_id and p.visible > 0.95]
+        if seen:
+            u, v = seen[0].centroid_px
+            trace.detections.append(
+                DetectionRecord(k, frame.t_exposure_ns, (u, v), (0, 0, 1, 1), "crop", 7)
+            )
+    assert len(trace.detections) >= 2 and not trace.truth
+    trace.crops[7] = 0
+    rep = score(world, [], tolerance_mm=10.0, trace=trace)
+    (w,) = rep.loss.weeds
+    assert (w.plant_id, w.outcome, w.detections) == (
+        weed.plant_id,
+        "labelled_crop",
+        len(trace.detections),
+    )
