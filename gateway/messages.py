@@ -71,10 +71,14 @@ class Action(StrEnum):
 
 
 class Fate(StrEnum):
-    """What became of a target. ``FINAL`` fates end the gateway's interest in a target."""
+    """What became of a target. A fate published with ``final`` answers its message for good;
+    for a target in the PLC's list (``accepted``, ``updated``) the PLC's outcome follows: ``fired``,
+    ``missed`` or ``cleared`` (see :data:`PLC_OUTCOMES`)."""
 
     ACCEPTED = "accepted"  # in the PLC's list (PLC result ACCEPTED, or DUPLICATE on a retry)
     UPDATED = "updated"  # PLC applied an UPDATE
+    FIRED = "fired"  # the PLC fired it (its outcome ring): final
+    MISSED = "missed"  # the PLC could not fire it in time (not AUTO, actuator busy): final
     CANCELLED = "cancelled"  # PLC applied a CANCEL (or the gateway dropped it before sending)
     DUPLICATE = "duplicate"  # same id and content again: ignored, no second entry
     STALE = "stale"  # older sequence than what the gateway already has for this id: ignored
@@ -86,6 +90,10 @@ class Fate(StrEnum):
     CLEARED = "cleared"  # the PLC went SAFE and cleared its lists: will not fire
     EXPIRED = "expired"  # gateway dropped it: its fire time passed before it could be sent
     RESENT = "resent"  # informational: re-sent after a PLC restart (not final)
+
+
+PLC_OUTCOMES = frozenset({Fate.FIRED, Fate.MISSED, Fate.CLEARED})
+"""How a target the PLC held left its list; at most one of them per target, the last fate of it."""
 
 
 class TargetMessage(BaseModel):
@@ -115,7 +123,9 @@ class TargetMessage(BaseModel):
 
 
 class FateMessage(BaseModel):
-    """The gateway's report on one target; ``plc_code`` is the PLC's E_TargetResult (0 if none)."""
+    """The gateway's report on one target; ``plc_code`` is the PLC's code behind it (0 if none):
+    its E_TargetResult for an answer to a mailbox record, its E_TargetOutcome for ``fired``,
+    ``missed`` and ``cleared`` read from the PLC's outcome ring."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -125,12 +135,19 @@ class FateMessage(BaseModel):
     seq: int = Field(description="seq of the message this fate answers")
     fate: Fate
     final: bool = Field(
-        description="no other fate follows unless the target changes or the PLC restarts"
+        description="the answer to this message; no other follows unless the target changes or "
+        "the PLC restarts, except the PLC's outcome (fired, missed, cleared) of a target in its "
+        "list"
     )
     plc_code: int = Field(
-        default=0, description="PLC E_TargetResult code, 0 when the gateway decided"
+        default=0,
+        description="PLC E_TargetResult code (answer to a record) or E_TargetOutcome code (fired "
+        "1, missed 2, cleared 3, from its outcome ring); 0 when the gateway decided",
     )
-    t_ns: int = Field(description="PC monotonic clock when the fate was known")
+    t_ns: int = Field(
+        description="PC monotonic clock when the fate was known; for a fate from the PLC's "
+        "outcome ring: when it happened on the PLC (its clock converted by clocksync)"
+    )
     latency_us: int = Field(default=0, description="from receipt by the gateway to this fate")
     detail: str = Field(default="", description="human-readable reason")
 
@@ -310,6 +327,11 @@ _FATE_TEXT = {
         "sent again after its batch's answer was lost)"
     ),
     Fate.UPDATED: "the PLC applied an UPDATE (new fire time or lane)",
+    Fate.FIRED: "final: the PLC fired it (its shot started at `t_ns`; from the PLC's outcome ring)",
+    Fate.MISSED: (
+        "final: the PLC could not fire it within its fire tolerance (not in AUTO, actuator still "
+        "busy, scan overrun) and dropped it: never fired (from the PLC's outcome ring)"
+    ),
     Fate.CANCELLED: "the PLC removed it, or the gateway dropped it before it was sent",
     Fate.DUPLICATE: "the same message again, or an id already used: ignored, no second entry",
     Fate.STALE: "a message older (lower `seq`) than the one the gateway has: ignored",
@@ -318,7 +340,11 @@ _FATE_TEXT = {
     Fate.INVALID: "the PLC (or the gateway: lane out of range) found it invalid",
     Fate.BUSY: "the cylinder of that lane is busy then: route it to the other rank",
     Fate.NOT_AUTO: "the PLC refused an ADD/UPDATE because it was not in AUTO",
-    Fate.CLEARED: "the PLC went to SAFE and cleared its lists: the target will not fire",
+    Fate.CLEARED: (
+        "final: the PLC went to SAFE and cleared its lists: the target will not fire (`plc_code` "
+        "3: the PLC named it in its outcome ring; 0: the gateway saw SAFE and the ring had "
+        "overflowed)"
+    ),
     Fate.EXPIRED: "its fire time passed before the gateway could send it (no link, no valid "
     "clock, PLC not in AUTO)",
     Fate.RESENT: "not final: the PLC restarted, the target is sent again (its time is ahead)",
