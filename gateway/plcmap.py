@@ -48,6 +48,9 @@ ACTUATOR_TIMING = ("CylExtendMs", "CylRetractMs", "NozzleMinOffMs")
 """Written from the unit file at connect when the program has them (optional)."""
 OUTPUT_COILS = ("CylinderValve", "NozzleValve")
 """Coils read for the status (optional: a program without them reports no outputs)."""
+OUTCOME_RING = "OutcomeRing"
+"""The PLC's ring of target outcomes (optional: without it no fired / missed fates; see
+gateway/outcomes.py)."""
 
 MBX_RECORD_WORDS = 10
 MBX_MAX_RECORDS = 12
@@ -116,7 +119,7 @@ class PlcMap:
                 continue
             bare = str(point.name).split(".")[-1]
             elem_type = str(point.type_name).upper().rsplit(" OF ", 1)[-1].strip()
-            for want in REQUIRED + ACTUATOR_TIMING:
+            for want in (*REQUIRED, *ACTUATOR_TIMING, OUTCOME_RING):
                 if bare.lower() == want.lower():
                     regs[want] = Reg(
                         want,

@@ -17,7 +17,15 @@ import struct
 import time
 from dataclasses import dataclass, field
 
-from gateway.plcmap import PlcMap, int_to_words, words_to_int
+from gateway.outcomes import (
+    ENTRY_WORDS,
+    HEADER_WORDS,
+    OC_CLEARED,
+    OC_FIRED,
+    OC_MISSED,
+    ring_size,
+)
+from gateway.plcmap import OUTCOME_RING, PlcMap, int_to_words, words_to_int
 
 logger = logging.getLogger(__name__)
 
@@ -168,6 +176,7 @@ def fake_located() -> list[_Loc]:
         _Loc("FaultCode", "QW", 18),
         _Loc("ManualResult", "QW", 19, 2),
         _Loc("PendingCount", "QW", 21, 3),
+        _Loc("OutcomeRing", "QW", 32, 123),
         _Loc("ScanTimeUs", "MD", 10, 1, "DINT"),
         _Loc("ListCounters", "MD", 11, 21, "DINT"),
         _Loc("ShotCount", "MD", 40, 27, "DINT"),
@@ -190,6 +199,8 @@ class FakeStats:
     fired: dict[int, int] = field(default_factory=dict)  # id -> times fired (all lives)
     batches_applied: int = 0
     results: list[tuple[int, int, int]] = field(default_factory=list)  # (id, op, code)
+    # every outcome written to the ring, this life: (E_TargetOutcome code, list, id, PLC us)
+    outcomes: list[tuple[int, int, int, int]] = field(default_factory=list)
     # every write of MbxRequest over TCP: (monotonic s received, monotonic s answered, sequence
     # written, True when it overwrote a batch no scan had applied yet)
     mailbox_writes: list[tuple[float, float, int, bool]] = field(default_factory=list)
@@ -202,7 +213,14 @@ class FakePlc:
     next n write requests are applied but never answered), ``answer_delay_s`` (slow PLC),
     ``mailbox_paused`` (scans do not apply MbxRequest, so a later batch overwrites it),
     ``restart()`` (memory and lists cleared, clock restarts), ``clock_step_us`` (clock jump).
+    Like the application, it fires a due target only in AUTO (``mode`` 1) and unless ``hold_fire``
+    (the actuators never ready); one that cannot fire is MISSED ``fire_tolerance_us`` after its
+    fire time; SAFE (``mode`` 0) clears the lists. Unlike it, the fake has no lead times and fires
+    a due target in AUTO however late its scan comes (its scans run on the test's event loop).
+    Each outcome goes into ``OutcomeRing`` as the application writes it (gateway/outcomes.py).
     """
+
+    fire_tolerance_us = 3000  # FireToleranceUs
 
     def __init__(
         self,
@@ -220,6 +238,7 @@ class FakePlc:
         self.lose_answers = 0
         self.answer_delay_s = 0.0
         self.mailbox_paused = False  # scans leave MbxRequest alone (later writes overwrite it)
+        self.hold_fire = False  # due targets cannot fire (MISSED after the tolerance)
         self.stats = FakeStats()
         self.port = 0
         self.restarts = 0
@@ -255,11 +274,35 @@ class FakePlc:
         self.last_seq = 0
         self.last_manual = 0
         self.heartbeat_last = 0
+        self.outcome_count = 0
+        self.outcome_next = 0
+
+    def _outcome(self, code: int, list_idx: int, tid: int, t: int) -> None:
+        """Append one entry to OutcomeRing (F_OutcomeAppend), when the program has one."""
+        self.stats.outcomes.append((code, list_idx, tid, t))
+        if OUTCOME_RING not in self.map.regs:
+            return
+        reg = self.map[OUTCOME_RING]
+        size = ring_size(reg.length)
+        base = reg.address + HEADER_WORDS + self.outcome_next * ENTRY_WORDS
+        self.regs[base : base + ENTRY_WORDS] = [
+            code,
+            list_idx,
+            *int_to_words(tid, 2),
+            *int_to_words(t, 4),
+        ]
+        self.outcome_count = (self.outcome_count + 1) % (1 << 32)
+        self.outcome_next = (self.outcome_next + 1) % size
+        self.regs[reg.address : reg.address + 3] = [
+            *int_to_words(self.outcome_count, 2),
+            self.outcome_next,
+        ]
 
     def restart(self) -> None:
         """A cold restart: memory to 0, lists empty, the clock starts again from its offset."""
         self.restarts += 1
         self.stats.accepted = {}
+        self.stats.outcomes = []
         self._reset_memory()
         self._t0_ns = time.monotonic_ns()
         for w in list(self._writers):
@@ -277,12 +320,25 @@ class FakePlc:
         seq = self.get("MbxRequest", 0)
         if seq != 0 and seq != self.last_seq and not self.mailbox_paused:
             self._apply_batch(seq, t)
+        if self.mode == 0:  # SAFE: lists cleared, as the application does
+            for li, entries in enumerate(self.lists):
+                for tid in entries:
+                    self._outcome(OC_CLEARED, li, tid, t)
+                self.done_ids.update(entries)
+                entries.clear()
         for li, entries in enumerate(self.lists):
             for tid, e in list(entries.items()):
-                if e.fire_us <= t:
-                    del entries[tid]
-                    self.done_ids.add(tid)
+                if e.fire_us > t:
+                    continue
+                if self.mode == 1 and not self.hold_fire:
                     self.stats.fired[tid] = self.stats.fired.get(tid, 0) + 1
+                    self._outcome(OC_FIRED, li, tid, t)
+                elif t > e.fire_us + self.fire_tolerance_us:
+                    self._outcome(OC_MISSED, li, tid, t)
+                else:
+                    continue  # due, not fired yet: tried again next scan
+                del entries[tid]
+                self.done_ids.add(tid)
             self.set("PendingCount", len(entries), li)
         mid = self.get("ManualRequest", 0)
         if mid != self.last_manual:
@@ -290,10 +346,6 @@ class FakePlc:
             self.set("ManualResult", mid, 0)
             self.set("ManualResult", 1, 1)
         self.set("Mode", self.mode)
-        if self.mode == 0:  # SAFE: lists cleared, as the application does
-            for entries in self.lists:
-                self.done_ids.update(entries)
-                entries.clear()
         valid = self.get("ClockSyncValid")
         self.set("StatusWord", (1 << 7) | ((1 << 8) if valid else 0))
 
