@@ -37,6 +37,7 @@ from clocksync.sync import ClockSync
 from gateway import messages as m
 from gateway.config import GatewayConfig
 from gateway.link import LinkError, PlcLink
+from gateway.outcomes import OutcomeTracker, outcome_pc_ns
 from gateway.plcmap import (
     MBX_HEADER_WORDS,
     MBX_MAX_RECORDS,
@@ -133,6 +134,8 @@ class Counters:
     clock_steps: int = 0
     reconnects: int = 0
     link_errors: int = 0
+    outcomes: int = 0  # entries read from the PLC's outcome ring
+    outcomes_lost: int = 0  # outcomes overwritten in the ring before a read saw them
     fates: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, int]:
@@ -242,6 +245,7 @@ class Gateway:
         self._sub: Any = None
         self._queryable: Any = None
         self.on_fate: Callable[[m.FateMessage], None] | None = None  # test / bench hook
+        self.outcomes = OutcomeTracker.for_map(self.map)  # None: the program has no ring
 
     # ------------------------------------------------------------------ lifecycle
     async def run(self) -> None:
@@ -541,11 +545,13 @@ class Gateway:
         code: int = 0,
         detail: str = "",
         sent: tuple[m.TargetMessage, int] | None = None,
+        t_ns: int | None = None,
     ) -> None:
         """Publish a fate; ``sent`` (message, receipt ns) when it answers an older version than
-        ``t.msg`` (a newer one arrived while its batch was in flight)."""
+        ``t.msg`` (a newer one arrived while its batch was in flight); ``t_ns`` when it happened
+        (default: now)."""
         msg, rx_ns = sent if sent is not None else (t.msg, t.t_rx_ns)
-        now = now_ns()
+        now = now_ns() if t_ns is None else t_ns
         fm = m.FateMessage(
             unit=self.unit,
             id=msg.id,
@@ -1024,9 +1030,30 @@ class Gateway:
                 self._link_failed(exc)
                 continue
             if not self._session_check(self._status["session_echo"], "in the status"):
+                await self._poll_outcomes()  # read after Mode: a SAFE's clears are in the ring
                 self._mode_seen(self._status["mode"])
             self._pub_status.put(m.encode(self.status_message()))
             await asyncio.sleep(period)
+
+    async def _poll_outcomes(self) -> None:
+        """Final fates from the PLC's outcome ring (gateway/outcomes.py): fired, missed,
+        cleared, each timed when it happened on the PLC."""
+        if self.outcomes is None:
+            return
+        try:
+            words = await self.link.read(*self.outcomes.block)
+        except LinkError as exc:
+            self._link_failed(exc)
+            return
+        est = self.clock.estimate()
+        for t, o in self.outcomes.take(words, self.epoch, self.targets):
+            assert o.fate is not None
+            t.in_plc = t.queued = False
+            t.done = True
+            self._fate(t, o.fate, True, o.code, o.detail, t_ns=outcome_pc_ns(o, est))
+            self._forget(t)
+        self.counters.outcomes = self.outcomes.reader.taken
+        self.counters.outcomes_lost = self.outcomes.reader.lost
 
     def _mode_seen(self, mode: int) -> None:
         """In SAFE the PLC clears its lists: what the gateway thought was there will not fire."""

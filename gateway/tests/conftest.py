@@ -77,6 +77,25 @@ class FateLog:
         with self._lock:
             return {f.id for f in self.fates if f.fate == fate}
 
+    def of_id(self, tid: int) -> list[m.FateMessage]:
+        with self._lock:
+            return [f for f in self.fates if f.id == tid]
+
+    def assert_one_outcome(self) -> None:
+        """No target got two final outcomes: at most one of fired / missed / cleared /
+        cancelled / expired per id, and no final fate after the PLC's outcome."""
+        with self._lock:
+            by_id: dict[int, list[m.FateMessage]] = {}
+            for f in self.fates:
+                by_id.setdefault(f.id, []).append(f)
+        ends = m.PLC_OUTCOMES | {m.Fate.CANCELLED, m.Fate.EXPIRED}
+        for tid, fs in by_id.items():
+            names = [f.fate.value for f in fs]
+            assert sum(f.fate in ends for f in fs) <= 1, f"target {tid}: {names}"
+            plc = [i for i, f in enumerate(fs) if f.fate in m.PLC_OUTCOMES]
+            if plc:
+                assert not [f for f in fs[plc[0] + 1 :] if f.final], f"target {tid}: {names}"
+
     def close(self) -> None:
         self._sub.undeclare()
 

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import time
 
+import pytest
 import zenoh
 
 from gateway import messages as m
@@ -634,3 +636,153 @@ def test_records_sent_again_are_answered_outside_auto(
         await plc.stop()
 
     run(body())
+
+
+def test_plc_outcomes_are_final_fates(zenoh_pair: tuple[zenoh.Session, zenoh.Session]) -> None:
+    """Each target the PLC held gets the PLC's outcome from its outcome ring: fired (timed when
+    it fired, the PLC's time converted to the PC clock), missed (the actuators never ready) or
+    cleared (SAFE; named by the PLC, so the gateway's own SAFE sweep adds nothing); never two."""
+    a, b = zenoh_pair
+
+    async def body() -> None:
+        plc = FakePlc(clock_offset_us=7_000_000_000, clock_drift_ppm=30)
+        port = await plc.start()
+        unit = unique_unit()
+        fates = FateLog(b, unit)
+        async with running_gateway(make_config(unit, port), a, b, plc.map) as gw:
+            pub = b.declare_publisher(m.key_targets(unit))
+            now = time.monotonic_ns()
+            fire = [target(unit, 7000 + i, now + S // 2 + i * 5_000_000, seq=i) for i in range(5)]
+            lists = list(m.TargetList)
+            far = [
+                target(unit, 7100 + i, now + 20 * S, seq=10 + i, lst=lists[i % 3], lane=i)
+                for i in range(4)
+            ]
+            for msg in fire + far:
+                pub.put(m.encode(msg))
+            await until(lambda: len(fates.ids_with(m.Fate.ACCEPTED)) == 9, 10, "9 accepted")
+            await until(
+                lambda: fates.ids_with(m.Fate.FIRED) == {x.id for x in fire}, 10, "fired fates"
+            )
+            fired_at = {tid: t for code, _, tid, t in plc.stats.outcomes if code == 1}
+            for msg in fire:
+                (fm,) = [f for f in fates.of_id(msg.id) if f.fate == m.Fate.FIRED]
+                assert fm.final and fm.plc_code == 1 and fm.seq == msg.seq
+                # t_ns is the PLC's time of the shot on the PC clock: mapped back exactly (the
+                # fake's clock is known), within the uncertainty the gateway claims
+                unc = gw.clock_estimate().uncertainty_at(fm.t_ns)
+                assert abs(plc.plc_clock_us(fm.t_ns) - fired_at[msg.id]) <= max(unc, 200)
+                assert fates.of(msg.id) == [m.Fate.ACCEPTED, m.Fate.FIRED]
+            # the actuators never get ready: due targets are MISSED, never fired
+            plc.hold_fire = True
+            now = time.monotonic_ns()
+            miss = [target(unit, 7200 + i, now + S // 2, seq=20 + i, lane=i) for i in range(3)]
+            for msg in miss:
+                pub.put(m.encode(msg))
+            await until(
+                lambda: fates.ids_with(m.Fate.MISSED) == {x.id for x in miss}, 10, "missed fates"
+            )
+            assert not any(x.id in plc.stats.fired for x in miss)
+            for msg in miss:
+                assert fates.of(msg.id) == [m.Fate.ACCEPTED, m.Fate.MISSED]
+            plc.hold_fire = False
+            # SAFE: the lists are cleared; every cleared id named by the PLC
+            plc.mode = 0
+            await until(
+                lambda: fates.ids_with(m.Fate.CLEARED) == {x.id for x in far}, 10, "cleared fates"
+            )
+            await until(lambda: gw.plc_mode == 0, 5, "gateway saw SAFE")
+            for msg in far:
+                (fm,) = [f for f in fates.of_id(msg.id) if f.fate == m.Fate.CLEARED]
+                assert fm.plc_code == 3 and "PLC" in fm.detail
+            st = gw.status_message().gateway_counters
+            assert st["outcomes"] == 5 + 3 + 4 and st["outcomes_lost"] == 0
+            assert st["fate_fired"] == 5 and st["fate_missed"] == 3 and st["fate_cleared"] == 4
+            assert not gw.targets  # nothing left waiting for an outcome
+            pub.undeclare()
+        fates.assert_one_outcome()
+        fates.close()
+        assert_no_double(plc)
+        await plc.stop()
+
+    run(body())
+
+
+def test_outcomes_lost_when_more_than_the_ring_arrive_between_reads(
+    zenoh_pair: tuple[zenoh.Session, zenoh.Session], caplog: pytest.LogCaptureFixture
+) -> None:
+    """40 targets fire in one scan, the gateway reads the ring once a second: it reports the 15
+    the ring still holds and counts (and logs) the 25 it lost; those keep their last fate."""
+    a, b = zenoh_pair
+
+    async def body() -> None:
+        plc = FakePlc()
+        port = await plc.start()
+        unit = unique_unit()
+        fates = FateLog(b, unit)
+        cfg = make_config(unit, port, status_period_ms=1000.0)
+        async with running_gateway(cfg, a, b, plc.map) as gw:
+            await until(lambda: gw.plc_mode == 1, 5, "gateway sees AUTO")
+            pub = b.declare_publisher(m.key_targets(unit))
+            t0 = time.monotonic_ns() + S
+            msgs = [target(unit, 7500 + i, t0, seq=i, lane=i % 9) for i in range(40)]
+            for msg in msgs:
+                pub.put(m.encode(msg))
+            await until(lambda: len(fates.ids_with(m.Fate.ACCEPTED)) == 40, 10, "40 accepted")
+            await until(lambda: len(plc.stats.fired) == 40, 5, "40 fired in one scan")
+            assert len({t for code, _, _, t in plc.stats.outcomes}) == 1
+            await until(lambda: gw.counters.outcomes_lost == 25, 5, "lost outcomes counted")
+            # the ring holds the 15 written last (the fake fires in the order it accepted them)
+            last = {tid for _, _, tid, _ in plc.stats.outcomes[25:]}
+            await until(lambda: fates.ids_with(m.Fate.FIRED) == last, 5, "fates of the last 15")
+            assert gw.counters.outcomes == 15
+            assert gw.status_message().gateway_counters["outcomes_lost"] == 25
+            pub.undeclare()
+        fates.assert_one_outcome()
+        fates.close()
+        await plc.stop()
+
+    with caplog.at_level(logging.WARNING, logger="gateway.outcomes"):
+        run(body())
+    assert "25 outcomes overwritten" in caplog.text
+
+
+def test_plc_restart_resets_the_outcome_reader(
+    zenoh_pair: tuple[zenoh.Session, zenoh.Session], caplog: pytest.LogCaptureFixture
+) -> None:
+    """After a PLC restart its count starts from 0: the reader starts there too (at the restart
+    the gateway detects, not by noticing the count went back), so the new life's first outcomes
+    are reported even when they outnumber the old life's."""
+    a, b = zenoh_pair
+
+    async def body() -> None:
+        plc = FakePlc()
+        port = await plc.start()
+        unit = unique_unit()
+        fates = FateLog(b, unit)
+        async with running_gateway(make_config(unit, port), a, b, plc.map) as gw:
+            pub = b.declare_publisher(m.key_targets(unit))
+            now = time.monotonic_ns()
+            old = [target(unit, 7600 + i, now + S // 2, seq=i, lane=i) for i in range(3)]
+            for msg in old:
+                pub.put(m.encode(msg))
+            await until(lambda: fates.ids_with(m.Fate.FIRED) == {x.id for x in old}, 10, "old")
+            assert gw.outcomes is not None and gw.outcomes.reader.last == 3
+            plc.restart()
+            await until(lambda: gw.counters.plc_restarts == 1, 5, "restart detected")
+            await until(lambda: gw.ready.is_set() and gw.plc_mode == 1, 10, "AUTO again")
+            now = time.monotonic_ns()
+            new = [target(unit, 7700 + i, now + S // 2, seq=i, lane=i) for i in range(6)]
+            for msg in new:
+                pub.put(m.encode(msg))
+            await until(lambda: fates.ids_with(m.Fate.FIRED) >= {x.id for x in new}, 10, "new")
+            assert gw.counters.outcomes_lost == 0
+            pub.undeclare()
+        fates.assert_one_outcome()
+        fates.close()
+        assert_no_double(plc)
+        await plc.stop()
+
+    with caplog.at_level(logging.WARNING, logger="gateway.outcomes"):
+        run(body())
+    assert "went back" not in caplog.text

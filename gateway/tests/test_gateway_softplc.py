@@ -135,6 +135,102 @@ def test_targets_fire_on_time_and_plc_killed_and_restarted(
         plc.close()
 
 
+def test_fired_missed_and_cleared_fates_from_the_soft_plc(
+    zenoh_pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    """The real application reports how each target left its list (its outcome ring) and the
+    gateway makes it the target's final fate: fired (timed by the PLC's clock, converted), missed
+    (its time came while the PLC was in MANUAL: it cannot fire), cleared (the machine disabled:
+    SAFE). The fates agree with the PLC's own counters; no target gets two outcomes."""
+    a, b = zenoh_pair
+    pmap = softplc_map()
+    plc = SoftPlcProcess(clock_offset_us=OFFSET_US, clock_drift_ppm=DRIFT_PPM)
+
+    async def body() -> None:
+        unit = unique_unit("outc")
+        fates = FateLog(b, unit)
+        async with running_gateway(make_config(unit, plc.port), a, b, pmap) as gw:
+            await enter_auto(gw)
+            pub = b.declare_publisher(m.key_targets(unit))
+
+            def spray(key: str) -> int:
+                return int(gw._status.get("list_counters", {}).get("spray", {}).get(key, 0))
+
+            def front(key: str) -> int:
+                return int(gw._status.get("list_counters", {}).get("front_stamp", {}).get(key, 0))
+
+            now = time.monotonic_ns()
+            soon = [
+                target(unit, 800 + i, now + S + i * 30_000_000, seq=i, lane=i % 9) for i in range(6)
+            ]
+            for msg in soon:
+                pub.put(m.encode(msg))
+            ended = m.PLC_OUTCOMES
+
+            def resolved(ids: list[m.TargetMessage]) -> bool:
+                return all(any(f in ended for f in fates.of(x.id)) for x in ids)
+
+            await until(lambda: resolved(soon), 10, lambda: f"soon resolved; {fates.fates}")
+            # the PLC's counters say the same (a scan overrun beyond the 3 ms fire tolerance on
+            # a loaded machine makes the PLC miss a target: then it is reported missed)
+            await until(lambda: spray("fired") + spray("missed") == 6, 5, lambda: f"{gw._status}")
+            fired = fates.ids_with(m.Fate.FIRED) & {x.id for x in soon}
+            missed = fates.ids_with(m.Fate.MISSED) & {x.id for x in soon}
+            assert len(fired) == spray("fired") >= 1 and len(missed) == spray("missed")
+            for msg in soon:
+                if msg.id in fired:
+                    (fm,) = [f for f in fates.of_id(msg.id) if f.fate == m.Fate.FIRED]
+                    assert fm.final and fm.plc_code == 1
+                    # no lead time: the PLC fired within a scan or two of t_fire_ns; t_ns is
+                    # its clock at that scan through the gateway's clock estimate
+                    assert abs(fm.t_ns - msg.t_fire_ns) < 20_000_000
+            # MANUAL: targets already in the list cannot fire; at their time they are MISSED
+            now = time.monotonic_ns()
+            due = [
+                target(unit, 850 + i, now + S + i * 10_000_000, seq=i, lst=m.TargetList.FRONT_STAMP,
+                       lane=i)
+                for i in range(3)
+            ]  # fmt: skip
+            far = [target(unit, 870 + i, now + 25 * S, seq=i, lane=i) for i in range(2)]
+            for msg in due + far:
+                pub.put(m.encode(msg))
+            await until(
+                lambda: all(accepted_count(fates, x.id) == 1 for x in due + far), 10, "accepted"
+            )
+            reply = await gw.command("mode", b'{"mode": "manual"}')
+            assert reply["mode"] == 2
+            await until(
+                lambda: fates.ids_with(m.Fate.MISSED) >= {x.id for x in due},
+                10,
+                lambda: f"missed in MANUAL; {fates.fates}",
+            )
+            await until(lambda: front("missed") == 3, 5, lambda: f"{gw._status}")
+            assert front("fired") == 0
+            for msg in due:
+                (fm,) = [f for f in fates.of_id(msg.id) if f.fate == m.Fate.MISSED]
+                assert fm.final and fm.plc_code == 2 and "front_stamp" in fm.detail
+                # given up FireToleranceUs (3 ms) after its time, in the first scan past it
+                assert 0 < fm.t_ns - msg.t_fire_ns < 20_000_000
+            # the machine disabled: fault, SAFE, the lists cleared: each far one CLEARED by id
+            plc.force("MachineEnable", False)
+            await until(
+                lambda: fates.ids_with(m.Fate.CLEARED) >= {x.id for x in far}, 10, "cleared"
+            )
+            for msg in far:
+                (fm,) = [f for f in fates.of_id(msg.id) if f.fate == m.Fate.CLEARED]
+                assert fm.plc_code == 3
+            assert gw.counters.outcomes_lost == 0
+            assert not gw.targets
+            pub.undeclare()
+        fates.assert_one_outcome()
+        fates.close()
+
+    try:
+        asyncio.run(body())
+    finally:
+        plc.close()
+
+
 @pytest.mark.skipif(
     shutil.which("socat") is None, reason="socat not installed (make apt-test-deps)"
 )
