@@ -1,6 +1,15 @@
 """``make demo``: the simulated field in closed loop on the embedded default unit.
 
-python -m demo [--config config/unit.toml] [--seed 3] [--distance-m 5] [--speed-mps 0.2]
+python -m demo [--clock wall|virtual] [--config config/unit.toml] [--seed 3] [--distance-m 5]
+               [--speed-mps 0.2] [--detector model|truth]
+
+``--clock wall`` (the default) runs the live processes over Zenoh and Modbus TCP on the PC's
+clock, the integrator's view of the stack: a demonstration that the deployed pieces work
+together, in real time. It stays ``make demo``'s default because that is what a user shown the
+system wants to see working. ``--clock virtual`` runs the same code in one process on simulated
+time (``demo.virtual``): reproducible byte for byte, and on a slow or shared machine it is not
+starved by the load (a wall run can miss targets when rendering and detection fall behind real
+time); tests and experiments use it.
 """
 
 from __future__ import annotations
@@ -12,12 +21,18 @@ from dataclasses import fields
 from pathlib import Path
 
 from demo.closed_loop import DemoOptions, run
+from demo.virtual import run_virtual
 from unitconfig import ConfigError, load_unit_config
 
 
 def main(argv: list[str] | None = None) -> int:
     d = DemoOptions()
     ap = argparse.ArgumentParser(prog="python -m demo", description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--clock", default=d.clock, choices=("wall", "virtual"),
+        help="wall: live processes over Zenoh and Modbus TCP in real time (default); virtual: "
+        "the same code in one process on simulated time, reproducible",
+    )  # fmt: skip
     ap.add_argument("--config", help="unit configuration file (default: config/unit.toml)")
     ap.add_argument("--seed", type=int, default=d.seed, help=f"field seed (default {d.seed})")
     ap.add_argument("--distance-m", type=float, default=d.distance_m, help="pass length, m")
@@ -37,6 +52,14 @@ def main(argv: list[str] | None = None) -> int:
         help="render the frames during the pass (default: before it, so rendering does not "
         "compete with the pipeline for the CPU)",
     )  # fmt: skip
+    ap.add_argument(
+        "--modbus-rtt-us", type=float, default=d.modbus_rtt_us,
+        help=f"virtual clock: Modbus round trip, us (default {d.modbus_rtt_us:g})",
+    )  # fmt: skip
+    ap.add_argument(
+        "--zenoh-latency-us", type=float, default=d.zenoh_latency_us,
+        help=f"virtual clock: Zenoh delivery delay, us (default {d.zenoh_latency_us:g})",
+    )  # fmt: skip
     ap.add_argument("--out", type=Path, default=d.out_dir, help="output folder")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
@@ -54,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         **{k: v for k, v in vars(args).items() if k in known},
         out_dir=args.out,
     )
-    run(cfg, opts)
+    (run_virtual if opts.clock == "virtual" else run)(cfg, opts)
     return 0
 
 

@@ -1,8 +1,12 @@
-"""The closed loop on the simulated field, every part as on the machine.
+"""The closed loop on the simulated field, every part as on the machine (``--clock wall``).
 
     simulated cameras ──> vision sidecar (this process) ──Zenoh──> gateway (process)
                                                                       │ Modbus TCP, clocksync
     simulated ground <── coil trace <── soft PLC running plc/st_src (process, wall clock)
+
+This module runs it live, with processes, sockets and the PC monotonic clock (the integrator's
+view); :mod:`demo.virtual` runs the same code in one process on virtual time (``--clock
+virtual``: reproducible byte for byte). Both score the pass with :func:`finish_pass`.
 
 The soft PLC serves the real application with a clock that is offset and drifting against the
 PC, so the gateway's clock synchronisation does real work; its located inputs are forced as a
@@ -40,12 +44,20 @@ REPO = Path(__file__).resolve().parents[1]
 ST_SOURCES = [REPO / "plc" / "st_src" / "app", REPO / "plc" / "st_src" / "platform" / "softplc"]
 
 #: Inputs a machine in the field would present: E-stop chain closed, enabled, vehicle moving.
-FIELD_INPUTS = ("EStopOk=TRUE", "MachineEnable=TRUE", "MachineStopped=FALSE")
+FIELD_FORCES: dict[str, bool] = {"EStopOk": True, "MachineEnable": True, "MachineStopped": False}
+#: The same as the soft PLC's ``--force NAME=VALUE`` arguments.
+FIELD_INPUTS = tuple(f"{k}={'TRUE' if v else 'FALSE'}" for k, v in FIELD_FORCES.items())
 
 
 @dataclass(frozen=True)
 class DemoOptions:
-    """What the demo runs. Defaults give a pass of about 25 s at the paper's test speed."""
+    """What the demo runs. Defaults give a pass of about 25 s at the paper's test speed.
+
+    ``clock``: ``"wall"`` (processes over Zenoh and Modbus TCP, :func:`run`) or ``"virtual"``
+    (one process on simulated time, :func:`demo.virtual.run_virtual`). ``modbus_rtt_us`` and
+    ``zenoh_latency_us`` are the virtual run's link delays (us: a Modbus request's round trip,
+    a Zenoh sample's delivery); ``startup_timeout_s`` is on the run's clock.
+    """
 
     seed: int = 3
     distance_m: float = 5.0
@@ -55,13 +67,18 @@ class DemoOptions:
     weed_density_per_m2: float = 20.0
     stage: str = "4-leaf"
     terrain: str = "flat"
+    weed_shapes: tuple[str, ...] = ("broadleaf", "grass")
+    crop_missing_prob: float = 0.05
     plc_clock_offset_us: int = 7_000_000_000
     plc_clock_drift_ppm: float = 40.0
     out_dir: Path = REPO / "out" / "demo"
     tolerance_mm: float = 10.0
     startup_timeout_s: float = 60.0
     detector: str = "model"  # "truth": the simulator's plant masks (a check of everything else)
-    prerender: bool = True  # render the pass before it starts (False: render live)
+    prerender: bool = True  # render the pass before it starts (False: render live); wall only
+    clock: str = "wall"  # "wall" or "virtual"
+    modbus_rtt_us: float = 150.0  # virtual only
+    zenoh_latency_us: float = 100.0  # virtual only
 
 
 def shots_after_pass(shots: list[Any], t0_ns: int, end_s: float) -> int:
@@ -75,25 +92,44 @@ _ECHO_FATES = {"duplicate", "stale", "resent"}
 
 @dataclass
 class FateLog:
-    """The gateway's fates: per target id the latest one that decided something.
+    """The gateway's fates: every fate message per target id, and the latest one that decided
+    something.
 
     ``duplicate`` and ``stale`` answer a repeated or outdated message about a target whose fate
-    is already known, so they do not replace it.
+    is already known, so they do not replace it in ``latest``; ``history`` keeps them all.
     """
 
     latest: dict[int, str] = field(default_factory=dict)
+    history: dict[int, list[dict[str, Any]]] = field(default_factory=dict)
     count: int = 0
     lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def add(self, target_id: int, fate: str) -> None:
+    def add(self, target_id: int, fate: str, message: dict[str, Any] | None = None) -> None:
+        """One fate of ``target_id``; ``message`` the whole fate message (decoded JSON)."""
         with self.lock:
             self.count += 1
+            self.history.setdefault(target_id, []).append(
+                dict(message) if message is not None else {"fate": fate}
+            )
             if fate not in _ECHO_FATES or target_id not in self.latest:
                 self.latest[target_id] = fate
+
+    def on_sample(self, sample: Any) -> None:
+        """Subscriber callback of the fates key (Zenoh or ``sim.inproc_bus``)."""
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+            self.add(int(msg["id"]), str(msg["fate"]), msg)
+        except (ValueError, KeyError, TypeError):
+            log.warning("undecodable fate message ignored")
 
     def summary(self) -> dict[str, int]:
         with self.lock:
             return dict(Counter(self.latest.values()))
+
+    def by_target(self) -> dict[str, list[dict[str, Any]]]:
+        """Every fate message per target id (ids in increasing order, messages as received)."""
+        with self.lock:
+            return {str(k): list(self.history[k]) for k in sorted(self.history)}
 
 
 class PassFrames:
@@ -226,24 +262,9 @@ class StatusWatch:
             return self.latest
 
 
-def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
-    """Run the closed loop once; returns the summary written to ``out_dir/summary.json``."""
-    import zenoh
-
-    from gateway.messages import key_cmd, key_fates, key_status
-    from sim import Scenario, World
-    from sim.actuators import OutputTransition
-    from sim.scoring import score, write_report
-    from vision.sidecar import main as sidecar_main
-    from vision.sidecar import make_detector
-
-    out = Path(opts.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    trace_path = out / "coils.jsonl"
-    unit = cfg.unit.name
-    modbus_port, zenoh_port = free_port(), free_port()
-    zenoh_ep = f"tcp/127.0.0.1:{zenoh_port}"
-    raw_scenario = {
+def scenario_fields(opts: DemoOptions) -> dict[str, Any]:
+    """The pass of ``opts`` as ``sim.Scenario`` fields (without ``t0_ns``)."""
+    return {
         "seed": opts.seed,
         "distance_m": opts.distance_m,
         "scale": opts.scale,
@@ -252,7 +273,44 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
         "weed_density_per_m2": opts.weed_density_per_m2,
         "stage": opts.stage,
         "terrain": opts.terrain,
+        "weed_shapes": list(opts.weed_shapes),
+        "crop_missing_prob": opts.crop_missing_prob,
     }
+
+
+def tail_s(cfg: UnitConfig, opts: DemoOptions) -> float:
+    """How long after the last frame the last weeds seen still travel from camera 1 to the
+    tools, s (the machine drives on)."""
+    return (abs(cfg.tools.spray.x_mm) + 300.0) / 1000.0 / max(opts.speed_mps, 0.05)
+
+
+def log_pass(opts: DemoOptions) -> None:
+    log.info(
+        "pass: %.1f m at %.2f m/s, seed %d, %s, %s terrain, images at scale %.2f, %s clock",
+        opts.distance_m, opts.speed_mps, opts.seed, opts.stage, opts.terrain, opts.scale,
+        opts.clock,
+    )  # fmt: skip
+
+
+def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
+    """Run the closed loop once on wall time (processes, Zenoh, Modbus TCP); returns the summary
+    written to ``out_dir/summary.json`` (:func:`finish_pass`)."""
+    import zenoh
+
+    from gateway.messages import key_cmd, key_fates, key_status
+    from sim import Scenario, World
+    from sim.actuators import OutputTransition
+    from vision.sidecar import main as sidecar_main
+    from vision.sidecar import make_detector
+
+    opts = replace(opts, clock="wall")
+    out = Path(opts.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    trace_path = out / "coils.jsonl"
+    unit = cfg.unit.name
+    modbus_port, zenoh_port = free_port(), free_port()
+    zenoh_ep = f"tcp/127.0.0.1:{zenoh_port}"
+    raw_scenario = scenario_fields(opts)
     frames = None
     if opts.prerender:
         # Rendering takes most of real time on a loaded 2-core machine; done live, it starved the
@@ -279,19 +337,10 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
     )  # fmt: skip
     fates = FateLog()
     status = StatusWatch()
-    summary: dict[str, Any] = {}
     try:
         with zenoh.open(_zenoh_config(zenoh_ep)) as session:
             session.declare_subscriber(key_status(unit), status.on_sample)
-
-            def on_fate(sample: Any) -> None:
-                try:
-                    msg = json.loads(sample.payload.to_bytes())
-                    fates.add(int(msg["id"]), str(msg["fate"]))
-                except (ValueError, KeyError, TypeError):
-                    log.warning("undecodable fate message ignored")
-
-            session.declare_subscriber(key_fates(unit), on_fate)
+            session.declare_subscriber(key_fates(unit), fates.on_sample)
             log.info("waiting for the gateway to connect to the PLC and sync the clocks")
             _wait_until_ready(status, [plc, gateway], opts.startup_timeout_s)
             if status.latest and status.latest.get("fault_code"):
@@ -302,10 +351,7 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
             log.info("PLC in AUTO; clock %s", st.get("clock"))
 
             detector = make_detector(opts.detector, cfg)
-            log.info(
-                "pass: %.1f m at %.2f m/s, seed %d, %s, %s terrain, images at scale %.2f",
-                opts.distance_m, opts.speed_mps, opts.seed, opts.stage, opts.terrain, opts.scale,
-            )  # fmt: skip
+            log_pass(opts)
             # The pass starts now: exposure stamps from the PC monotonic clock.
             scenario = Scenario.model_validate(
                 {**raw_scenario, "t0_ns": time.monotonic_ns() + 1_000_000_000}
@@ -316,10 +362,9 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
                 cfg, source, opts.scale, detector, _zenoh_config(zenoh_ep),
                 detection="threaded", clock="monotonic", wait_subscriber_s=5.0, realtime=True,
             )  # fmt: skip
-            # The last weeds seen still travel from camera 1 to the tools.
-            tail_s = (abs(cfg.tools.spray.x_mm) + 300.0) / 1000.0 / max(opts.speed_mps, 0.05)
-            log.info("pass done; waiting %.1f s for the last targets to reach the tools", tail_s)
-            time.sleep(tail_s)  # the machine drives on: physical time, not synchronisation
+            tail = tail_s(cfg, opts)
+            log.info("pass done; waiting %.1f s for the last targets to reach the tools", tail)
+            time.sleep(tail)  # the machine drives on: physical time, not synchronisation
             final_status = status.latest or {}
     finally:
         gw_rc = gateway.stop(signal.SIGINT)
@@ -330,14 +375,62 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
         OutputTransition(int(r["t_mono_ns"]), str(r["name"]), bool(r["value"]))
         for r in (json.loads(line) for line in trace_path.read_text().splitlines() if line)
     ]
+    return finish_pass(cfg, opts, world, transitions, counters, fates, final_status)
+
+
+def finish_pass(
+    cfg: UnitConfig,
+    opts: DemoOptions,
+    world: Any,
+    transitions: list[Any],
+    counters: dict[str, Any],
+    fates: FateLog,
+    final_status: dict[str, Any],
+) -> dict[str, Any]:
+    """Score a finished pass and write its report; returns the summary (``summary.json``).
+
+    Parameters
+    ----------
+    cfg : UnitConfig
+        The unit.
+    opts : DemoOptions
+        The run (``out_dir``, ``tolerance_mm``).
+    world : sim.World
+        The pass (field, motion, ``scenario.t0_ns`` on the clock of the trace).
+    transitions : list of sim.actuators.OutputTransition
+        The PLC's coil trace, stamped on the PC clock (ns).
+    counters : dict
+        The sidecar's, tracker's and control's counters.
+    fates : FateLog
+        Every fate message the gateway published.
+    final_status : dict
+        The gateway's last status message (decoded JSON; empty if none).
+
+    Writes ``report.json``, ``report.md``, the plots (``sim.scoring.write_report``),
+    ``fates.json`` (every fate message per target id) and ``summary.json``. Nothing in them
+    depends on the wall clock or on where ``out_dir`` is: file names are relative to it.
+    """
+    from sim.scoring import score, write_report
+    from unitconfig.camera import CameraModel
+
+    out = Path(opts.out_dir)
+    scenario = world.scenario
     report = score(world, transitions, tolerance_mm=opts.tolerance_mm)
+    cam = CameraModel.from_config(cfg.detection_camera).scaled(scenario.scale)
     paths = write_report(report, out)
+    fates_path = out / "fates.json"
+    fates_path.write_text(json.dumps(fates.by_target(), indent=1), encoding="utf-8")
+    paths = {**paths, "fates": fates_path}
     summary = {
+        "clock": opts.clock,
         "scenario": json.loads(scenario.model_dump_json()),
+        # the detection camera's images at the pass's scale: [width, height], px
+        "resolution_px": [cam.width_px, cam.height_px],
         "sidecar": counters,
         "fates": fates.summary(),
+        "fate_messages": fates.count,
         "plc_counters": final_status.get("list_counters", {}),
-        "clock": final_status.get("clock"),
+        "clock_sync": final_status.get("clock"),
         "coil_transitions": len(transitions),
         # shots at weeds that reach the tools after the pass ended: those weeds are not scored,
         # so these shots count as "wasted" in the report
@@ -345,14 +438,14 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
         "report": report.to_dict().get("table5", {}),
         "crop_damage": report.crop_damage(),
         "hit_errors_mm": report.hit_errors(),
-        "files": {k: str(v) for k, v in paths.items()},
+        "files": {k: Path(v).relative_to(out).as_posix() for k, v in paths.items()},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     print(report.markdown())
     print(f"\ngateway fates (latest per target): {summary['fates']}")
     print(f"shots after the end of the pass (weeds not scored): {summary['shots_after_pass']}")
     print(f"PLC counters: {summary['plc_counters']}")
-    print(f"clock sync at the end: {summary['clock']}")
+    print(f"clock sync at the end: {summary['clock_sync']}")
     print(f"\nreport, plots and logs in {out}")
     return summary
 

@@ -166,6 +166,14 @@ class Sidecar:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def all_counters(self) -> dict[str, Any]:
+        """The sidecar's, the tracker's and the controller's counters (JSON-ready)."""
+        return {
+            "sidecar": vars(self.counters),
+            "tracker": vars(self.tracker.counters),
+            "control": vars(self.control.counters),
+        }
+
     def now_ns(self) -> int:
         """The sidecar's ``now``, ns on the frames' clock (see the module text)."""
         if self._clock_fn is not None:
@@ -379,8 +387,7 @@ def main(
                             late_frames,
                             worst_lag_ms,
                         )
-            counters = {"sidecar": vars(car.counters), "tracker": vars(car.tracker.counters),
-                        "control": vars(car.control.counters)}  # fmt: skip
+            counters = car.all_counters()
         pub.undeclare()
     source.close()
     return counters
