@@ -26,7 +26,7 @@ IF Lists[ListIndex].PendingCount > 0 THEN
     FOR i := 0 TO Capacity - 1 DO
         IF F_ListRemove(Lists := Lists, ListIndex := ListIndex, SlotIndex := i, RingSize := RingSize) THEN
             Removed := Removed + 1;
-            Count := F_OutcomeAppend(Ring := Outcomes, Log := OutcomeLog, Outcome := OC_CLEARED,
+            Count := F_OutcomeAppend(Ring := Outcomes, State := OutcomeLog, Outcome := OC_CLEARED,
                 ListIndex := ListIndex, Id := Lists[ListIndex].Slot[i].Id, EventUs := NowUs,
                 RingSize := OutcomeSize, HeaderWords := OutcomeHeaderWords,
                 EntryWords := OutcomeEntryWords);

@@ -52,7 +52,7 @@ IF Lists[ListIndex].PendingCount > 0 AND NowUs >= Lists[ListIndex].NextFireUs - 
                 IF NowUs > TriggerUs + ToleranceUs THEN
                     (* too late to fire: never fired late *)
                     Lists[ListIndex].Missed := Lists[ListIndex].Missed + 1;
-                    Count := F_OutcomeAppend(Ring := Outcomes, Log := OutcomeLog, Outcome := OC_MISSED,
+                    Count := F_OutcomeAppend(Ring := Outcomes, State := OutcomeLog, Outcome := OC_MISSED,
                         ListIndex := ListIndex, Id := Lists[ListIndex].Slot[i].Id, EventUs := NowUs,
                         RingSize := OutcomeSize, HeaderWords := OutcomeHeaderWords,
                         EntryWords := OutcomeEntryWords);
@@ -73,7 +73,7 @@ IF Lists[ListIndex].PendingCount > 0 AND NowUs >= Lists[ListIndex].NextFireUs - 
                     Lists[ListIndex].LastFiredId := Lists[ListIndex].Slot[i].Id;
                     Lists[ListIndex].LastFiredUs := NowUs;
                     Lists[ListIndex].LastFiredDelayUs := NowUs - TriggerUs;
-                    Count := F_OutcomeAppend(Ring := Outcomes, Log := OutcomeLog, Outcome := OC_FIRED,
+                    Count := F_OutcomeAppend(Ring := Outcomes, State := OutcomeLog, Outcome := OC_FIRED,
                         ListIndex := ListIndex, Id := Lists[ListIndex].Slot[i].Id, EventUs := NowUs,
                         RingSize := OutcomeSize, HeaderWords := OutcomeHeaderWords,
                         EntryWords := OutcomeEntryWords);

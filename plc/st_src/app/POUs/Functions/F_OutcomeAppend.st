@@ -1,6 +1,6 @@
 (* F_OutcomeAppend: records that a target left its list by firing, by MISSED or by a clear, in the
    outcome ring the gateway reads (OutcomeRing), so the PC learns each target's outcome by id.
-   The entry Log.Next is overwritten (the oldest once the ring is full), then the header is
+   The entry State.Next is overwritten (the oldest once the ring is full), then the header is
    published. All words high word first (OpenPLC order):
      header  [0..1] outcomes since start (UDINT, wraps to 0), [2] entry written next;
      entry e at HeaderWords + e * EntryWords: [0] outcome (F_TargetOutcomeCode), [1] list,
@@ -11,7 +11,7 @@
 FUNCTION F_OutcomeAppend : UDINT
 VAR_IN_OUT
     Ring : T_OutcomeRing;
-    Log : ST_OutcomeLog;
+    State : ST_OutcomeLog;
 END_VAR
 VAR_INPUT
     Outcome : E_TargetOutcome;
@@ -28,7 +28,7 @@ VAR
     TimeBits : LWORD;
     CountBits : DWORD;
 END_VAR
-Base := HeaderWords + Log.Next * EntryWords;
+Base := HeaderWords + State.Next * EntryWords;
 IdBits := UDINT_TO_DWORD(Id);
 TimeBits := LINT_TO_LWORD(EventUs);
 Ring[Base] := F_TargetOutcomeCode(Value := Outcome);
@@ -39,14 +39,14 @@ Ring[Base + 4] := LWORD_TO_WORD(SHR(TimeBits, 48));
 Ring[Base + 5] := LWORD_TO_WORD(SHR(TimeBits, 32));
 Ring[Base + 6] := LWORD_TO_WORD(SHR(TimeBits, 16));
 Ring[Base + 7] := LWORD_TO_WORD(TimeBits);
-Log.Total := Log.Total + 1;
-Log.Next := Log.Next + 1;
-IF Log.Next >= RingSize THEN
-    Log.Next := 0;
+State.Total := State.Total + 1;
+State.Next := State.Next + 1;
+IF State.Next >= RingSize THEN
+    State.Next := 0;
 END_IF;
-CountBits := UDINT_TO_DWORD(Log.Total);
+CountBits := UDINT_TO_DWORD(State.Total);
 Ring[0] := DWORD_TO_WORD(SHR(CountBits, 16));
 Ring[1] := DWORD_TO_WORD(CountBits);
-Ring[2] := INT_TO_WORD(Log.Next);
-F_OutcomeAppend := Log.Total;
+Ring[2] := INT_TO_WORD(State.Next);
+F_OutcomeAppend := State.Total;
 END_FUNCTION
