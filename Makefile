@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint clean apt-test-deps
+.PHONY: demo test bench experiments lint clean apt-test-deps
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -32,6 +32,10 @@ test: .venv apt-test-deps
 
 bench: .venv
 	$(BIN)/python -m bench
+
+# The paper's experiments on virtual time (about an hour on 2 cores; resumes where it stopped).
+experiments: .venv
+	$(BIN)/python -m experiments
 
 lint: .venv
 	$(BIN)/ruff check .
