@@ -39,6 +39,7 @@ __all__ = [
     "DecisionRecord",
     "DetectionRecord",
     "MessageRecord",
+    "Observers",
     "PassTrace",
     "TracedSource",
     "TruthPlant",
@@ -176,6 +177,29 @@ def _opt_int(v: Any) -> int | None:
 
 def _opt_float(v: Any) -> float | None:
     return None if v is None else float(v)
+
+
+class Observers:
+    """Several sidecar observers as one: each hook goes to every observer that has it, in the
+    order given (None entries are skipped)."""
+
+    def __init__(self, *observers: Any) -> None:
+        self.observers = [o for o in observers if o is not None]
+
+    def _each(self, name: str, *args: Any) -> None:
+        for o in self.observers:
+            f = getattr(o, name, None)
+            if f is not None:
+                f(*args)
+
+    def on_detections(self, result: Any, object_ids: Sequence[int | None], now_ns: int) -> None:
+        self._each("on_detections", result, object_ids, now_ns)
+
+    def on_tracker_events(self, events: Any, now_ns: int) -> None:
+        self._each("on_tracker_events", events, now_ns)
+
+    def on_messages(self, msgs: Sequence[Any], now_ns: int) -> None:
+        self._each("on_messages", msgs, now_ns)
 
 
 class TracedSource:

@@ -13,7 +13,7 @@ from unitconfig import load_unit_config
 from vision.delays import DelayInjector
 from vision.detection import Detection, FrameDetections
 from vision.sidecar import Sidecar
-from vision.trace import PassTrace
+from vision.trace import Observers, PassTrace
 from vision.tracker.sim_eval import TruthDetector
 from vision.tracker.tracker import TrackerEvents
 
@@ -176,3 +176,19 @@ def test_trace_json_round_trip(traced_run, tmp_path) -> None:
     assert again.detections == trace.detections and again.messages == trace.messages
     assert json.loads(path.read_text())["detection_camera_id"] == 1
     assert again.summary() == trace.summary()
+
+
+def test_observers_forward_to_each() -> None:
+    class Count:
+        def __init__(self) -> None:
+            self.n = 0
+
+        def on_messages(self, msgs: Any, now_ns: int) -> None:
+            self.n += len(msgs)
+
+    t, c = PassTrace(), Count()
+    both = Observers(t, None, c)
+    both.on_detections(_result([_det(1, 2)]), [3], 5)
+    both.on_tracker_events(TrackerEvents(weeds=[3]), 5)
+    both.on_messages([_msg(4)], 6)
+    assert c.n == 1 and len(t.messages) == 1 and t.weeds == {3: 5} and len(t.detections) == 1
