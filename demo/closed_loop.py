@@ -386,6 +386,7 @@ def finish_pass(
     counters: dict[str, Any],
     fates: FateLog,
     final_status: dict[str, Any],
+    trace: Any = None,
 ) -> dict[str, Any]:
     """Score a finished pass and write its report; returns the summary (``summary.json``).
 
@@ -405,9 +406,13 @@ def finish_pass(
         Every fate message the gateway published.
     final_status : dict
         The gateway's last status message (decoded JSON; empty if none).
+    trace : vision.trace.PassTrace, optional
+        What the sidecar did with every plant: the report's loss budget follows each weed not
+        treated to where it was lost (without it those weeds are ``untraced``).
 
     Writes ``report.json``, ``report.md``, the plots (``sim.scoring.write_report``),
-    ``fates.json`` (every fate message per target id) and ``summary.json``. Nothing in them
+    ``fates.json`` (every fate message per target id), ``trace.json`` (the trace, if any) and
+    ``summary.json``. Nothing in them
     depends on the wall clock or on where ``out_dir`` is: file names are relative to it.
     """
     from sim.scoring import score, write_report
@@ -415,12 +420,16 @@ def finish_pass(
 
     out = Path(opts.out_dir)
     scenario = world.scenario
-    report = score(world, transitions, tolerance_mm=opts.tolerance_mm)
+    report = score(
+        world, transitions, tolerance_mm=opts.tolerance_mm, trace=trace, fates=fates.by_target()
+    )
     cam = CameraModel.from_config(cfg.detection_camera).scaled(scenario.scale)
     paths = write_report(report, out)
     fates_path = out / "fates.json"
     fates_path.write_text(json.dumps(fates.by_target(), indent=1), encoding="utf-8")
     paths = {**paths, "fates": fates_path}
+    if trace is not None:
+        paths["trace"] = trace.save(out / "trace.json")
     summary = {
         "clock": opts.clock,
         "scenario": json.loads(scenario.model_dump_json()),
@@ -433,9 +442,12 @@ def finish_pass(
         "clock_sync": final_status.get("clock"),
         "coil_transitions": len(transitions),
         # shots at weeds that reach the tools after the pass ended: those weeds are not scored,
-        # so these shots count as "wasted" in the report
+        # so these shots hit "another weed" (or nothing) in the report
         "shots_after_pass": shots_after_pass(report.shots, scenario.t0_ns, world.end_s),
         "report": report.to_dict().get("table5", {}),
+        # one outcome per weed in reach of a tool, per tool (non-zero outcomes only)
+        "loss_budget": {o: c for o, c in report.loss.counts().items() if c["total"]},
+        "shot_outcomes": report.shot_counts(),
         "crop_damage": report.crop_damage(),
         "hit_errors_mm": report.hit_errors(),
         "files": {k: Path(v).relative_to(out).as_posix() for k, v in paths.items()},

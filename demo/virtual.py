@@ -156,6 +156,7 @@ async def _closed_loop(cfg: UnitConfig, opts: DemoOptions, observer: Any) -> dic
     from sim.inproc_bus import InprocBus
     from sim.virtual_plc import VirtualSoftPlc
     from vision.sidecar import Sidecar, make_detector
+    from vision.trace import Observers, PassTrace
 
     out = Path(opts.out_dir)
     unit = cfg.unit.name
@@ -207,6 +208,7 @@ async def _closed_loop(cfg: UnitConfig, opts: DemoOptions, observer: Any) -> dic
         world = World(cfg, scenario)
         total = sum(1 for _ in world.schedule())
         pub = bus.declare_publisher(key_targets(unit))
+        trace = PassTrace()  # the loss budget's view of the pipeline (it changes nothing)
         car = Sidecar(
             cfg,
             detector,
@@ -215,11 +217,13 @@ async def _closed_loop(cfg: UnitConfig, opts: DemoOptions, observer: Any) -> dic
             detection="frame-clock",
             clock=now_ns,
             first_target_id=1,
-            observer=observer,
+            observer=Observers(trace, observer),
         )
+        trace.bind(car)
         with car:
             processing_ns = round(cfg.delays.processing_s * 1e9)
-            n = await _guarded(_feed_frames(world, car, processing_ns, total), background)
+            frames = trace.watch(world)  # camera 1's truth recorded on the way
+            n = await _guarded(_feed_frames(frames, car, processing_ns, total), background)
             counters = car.all_counters()
         tail = tail_s(cfg, opts)
         log.info(
@@ -247,7 +251,7 @@ async def _closed_loop(cfg: UnitConfig, opts: DemoOptions, observer: Any) -> dic
         OutputTransition(int(r["t_mono_ns"]), str(r["name"]), bool(r["value"]))
         for r in plc.transitions
     ]
-    return finish_pass(cfg, opts, world, transitions, counters, fates, final_status)
+    return finish_pass(cfg, opts, world, transitions, counters, fates, final_status, trace)
 
 
 def run_virtual(cfg: UnitConfig, opts: DemoOptions, observer: Any = None) -> dict[str, Any]:
