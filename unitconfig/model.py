@@ -115,6 +115,9 @@ class ToolsConfig(_Strict):
 
 class ToolChoiceConfig(_Strict):
     spray_min_area_mm2: float = Field(ge=0)
+    # a shot damages a crop when its footprint (bolt disk, spray streak) comes within this of the
+    # crop's centre (stem/heart); the controller and the scorer apply the same rule
+    crop_heart_radius_mm: float = Field(default=10.0, ge=0, strict=True)
 
 
 class ConstantDelay(_Strict):

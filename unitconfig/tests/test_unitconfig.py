@@ -103,3 +103,16 @@ def test_part_sections_are_validated_with_the_same_error_format() -> None:
     with pytest.raises(ConfigError) as err:
         cfg.section("mypart", _PartSection)
     assert str(err.value).startswith(f"unit.toml:{_line_of(text, 'rate_hz = -1')}: mypart.rate_hz:")
+
+
+def test_crop_heart_radius_is_a_strict_number_with_a_default() -> None:
+    """``[tool_choice] crop_heart_radius_mm``: the controller withholds and the scorer counts
+    damage by it; 10 mm when the file does not say."""
+    assert load_unit_config().tool_choice.crop_heart_radius_mm == 10.0
+    line = "crop_heart_radius_mm = 10.0"
+    without = "\n".join(x for x in DEFAULT_TEXT.splitlines() if not x.startswith(line))
+    assert parse_unit_config(without, Path("u.toml")).tool_choice.crop_heart_radius_mm == 10.0
+    for bad in ('"10"', "true", "-1.0"):
+        text = DEFAULT_TEXT.replace(line, f"crop_heart_radius_mm = {bad}")
+        with pytest.raises(ConfigError, match=r"tool_choice.crop_heart_radius_mm"):
+            parse_unit_config(text, Path("u.toml"))
