@@ -1,21 +1,42 @@
 """Predictive control (paper section 4.5, Eq. 8): which tool, which lane, and when to fire.
 
 For every weed the tracker knows its ground position in the vehicle frame (x forward, y left, mm)
-at a time ``t_ns`` of the PC monotonic clock, and the vehicle velocity. In the planar case
-(no yaw rate), Eq. 8 reduces to: the object is under the tool at x_tool when
+at a time ``t_ns`` of the PC monotonic clock, and the vehicle's motion: velocity over the ground
+``v = (v_x, v_y)`` in the vehicle frame and yaw rate ``omega`` (counter-clockwise, turning left,
+positive). Eq. 8 moves the object with that 6-DOF motion until it is under the tool; on the
+near-planar ground that is the rigid-body motion of the ground in the vehicle frame,
 
-    x_obj(t) = x_obj(t0) - v_x * (t - t0) = x_tool   =>   t_hit = t0 + (x_obj(t0) - x_tool) / v_x
+    dp/dt = -v - omega x p = (-v_x + omega y, -v_y - omega x),
 
-and the fire command must leave ``t_delay`` earlier (the measured constant delay from the fire
+whose solution under a constant ``v`` and ``omega`` (a constant-rate turn) is a rotation about the
+instantaneous centre ``c = (-v_y, v_x) / omega``, in closed form (``ground_point_after``). The hit
+time is the time ``x(t) = x_tool`` (a few Newton steps from the planar guess; exact for a
+constant-rate turn), and the lane comes from ``y(t_hit)``. With ``omega = 0`` this reduces to
+
+    t_hit = t0 + (x_obj(t0) - x_tool) / v_x,   y_hit = y_obj(t0) - v_y (t_hit - t0).
+
+The yaw term matters: the tools sit a metre behind camera 1, and a yaw rate of 25-50 mrad/s moves
+a ground point there sideways by 25-50 mm/s in the vehicle frame.
+
+The fire command must leave ``t_delay`` earlier (the measured constant delay from the fire
 command to the actuation on the ground: valve latency and bolt travel, or valve opening and spray
-travel). Varying speed is handled by re-planning on every tracker update: the remaining distance
-is integrated from the latest pose and divided by the latest velocity; when the predicted hit
-point moves by more than ``update_threshold_mm`` an UPDATE is published; when an object is dropped
-its target is CANCELled.
+travel). Varying speed and heading are handled by re-planning on every tracker update from the
+latest pose and motion: when the predicted hit point moves by more than ``update_threshold_mm`` an
+UPDATE is published; when an object is dropped its target is CANCELled.
 
 Tool choice (paper section 3): weeds with an area of at least ``spray_min_area_mm2`` are sprayed,
-smaller ones stamped by the front rank, or by the rear rank when the front cylinder of that lane
-is busy at that time (extend + retract of an earlier target).
+smaller ones stamped by the cylinder rank whose lane is nearer the weed (the rear rank is offset
+by half a pitch), or by the other rank when that cylinder is busy at that time. The rank is chosen
+again on every re-plan while there is lead time for it (a switch is CANCEL + ADD), so that the
+choice follows the best current estimate, not the first one.
+
+Crop protection: a shot damages a crop when its footprint (the bolt's disk dragged over the ground
+while it is down, or the spray spot's streak) comes within ``[tool_choice] crop_heart_radius_mm``
+of the crop's centre (its stem/heart); the scorer (``sim/scoring.py``) applies the same rule. The
+controller withholds a shot whose footprint would come within ``crop_heart_radius_mm +
+[tracker.control] crop_margin_mm`` (tracking uncertainty) of a tracked crop's centre. A published
+target whose re-plan finds no usable tool (a crop came near, both cylinders busy, ...) is
+CANCELled, never left to fire on a stale plan.
 
 ``t_fire_ns`` of a target is the time the PLC should switch the valve, on the PC clock. The PLC's
 own ``LeadTimeUs`` must then be 0; a unit that lets the PLC compensate the actuator instead sets
@@ -36,6 +57,21 @@ from vision.tracker.config import ControlSection
 logger = logging.getLogger(__name__)
 
 _NS_PER_MS = 1_000_000
+_NEWTON_TOL_MM = 1e-7
+_NEWTON_STEPS = 30
+_FOOTPRINT_STEP_MM = 1.0  # sampling of a footprint's streak on the ground
+_BUSY = "both cylinder ranks busy at that time"
+
+#: The kinds of :class:`ControlDecision`.
+DECISION_KINDS = (
+    "planned",
+    "withheld_crop",
+    "no_tool",
+    "late",
+    "standstill",
+    "cancelled_no_tool",
+    "cancelled_crop",
+)
 
 
 @dataclass(frozen=True)
@@ -69,20 +105,193 @@ class WeedState:
 
 @dataclass(frozen=True)
 class CropZone:
-    """A crop no tool may touch: centre in the vehicle frame (at the same time as the weeds it is
-    checked against) and radius of its leaves, mm."""
+    """A tracked crop, in the vehicle frame at the same time as the weeds it is checked against.
+
+    Attributes
+    ----------
+    x_mm, y_mm : float
+        The crop's centre (its stem/heart as the tracker knows it), mm. Protection is about this
+        point: no shot's footprint may come within ``crop_heart_radius_mm + crop_margin_mm`` of it.
+    radius_mm : float
+        Half the larger extent of its leaves, mm (for information; not used by the protection).
+        Defaults to 0.
+    """
 
     x_mm: float
     y_mm: float
-    radius_mm: float
+    radius_mm: float = 0.0
 
 
 @dataclass(frozen=True)
 class Velocity:
-    """Vehicle velocity over the ground in the vehicle frame (m/s = mm/ms)."""
+    """The vehicle's motion over the ground, in the vehicle frame.
+
+    Attributes
+    ----------
+    vx_mps, vy_mps : float
+        Velocity of the vehicle origin over the ground, forward and to the left, m/s (= mm/ms).
+    yaw_rate_rad_s : float
+        Yaw rate, rad/s, counter-clockwise seen from above (turning left) positive. Defaults to 0.
+    """
 
     vx_mps: float
     vy_mps: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class ControlDecision:
+    """The latest decision of the controller about one object.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`DECISION_KINDS`: ``"planned"`` (a target is published), ``"withheld_crop"``
+        (every tool's footprint would come near a crop's centre), ``"no_tool"`` (both cylinders
+        busy, or the weed never reaches the tools), ``"late"`` (the fire time is nearer than
+        ``min_lead_ms``), ``"standstill"``, ``"cancelled_no_tool"`` and ``"cancelled_crop"``
+        (a published target was cancelled because its re-plan found no usable tool, or a crop).
+    t_ns : int
+        PC monotonic time of the decision.
+    target_id : int or None
+        The target planned or cancelled. Defaults to None.
+    crop_distance_mm : float or None
+        Distance from the weed to the nearest crop centre, mm, when a crop was the reason.
+        Defaults to None.
+    detail : str
+        A human-readable reason. Defaults to "".
+    """
+
+    kind: str
+    t_ns: int
+    target_id: int | None = None
+    crop_distance_mm: float | None = None
+    detail: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in DECISION_KINDS:
+            raise ValueError(f"kind = {self.kind!r}: expected one of {DECISION_KINDS}")
+
+
+def _turn(x_mm: float, y_mm: float, v: Velocity, dt_ms: float) -> tuple[float, float]:
+    """Closed form of ``dp/dt = -v - omega x p`` over ``dt_ms`` (constant v and omega)."""
+    th = v.yaw_rate_rad_s * dt_ms / 1000.0
+    c, s = math.cos(th), math.sin(th)
+    if abs(th) < 1e-4:  # series of sin(th)/th and (1 - cos(th))/th
+        sinc = 1.0 - th * th / 6.0
+        cosc = th / 2.0 - th**3 / 24.0
+    else:
+        sinc, cosc = s / th, (1.0 - c) / th
+    vx, vy = v.vx_mps, v.vy_mps
+    return (
+        c * x_mm + s * y_mm - dt_ms * (sinc * vx + cosc * vy),
+        -s * x_mm + c * y_mm + dt_ms * (cosc * vx - sinc * vy),
+    )
+
+
+def _check_horizon(yaw_rate_horizon_ms: float | None) -> None:
+    if yaw_rate_horizon_ms is not None and not yaw_rate_horizon_ms >= 0:
+        raise ValueError(f"yaw_rate_horizon_ms = {yaw_rate_horizon_ms!r}: expected None or >= 0")
+
+
+def ground_point_after(
+    x_mm: float,
+    y_mm: float,
+    v: Velocity,
+    dt_ms: float,
+    yaw_rate_horizon_ms: float | None = None,
+) -> tuple[float, float]:
+    """Where a ground point at ``(x_mm, y_mm)`` of the vehicle frame is ``dt_ms`` later.
+
+    Rigid-body motion of the ground in the vehicle frame under a constant velocity and yaw rate,
+    ``dp/dt = -v - omega x p``, solved in closed form (exact for a constant-rate turn; the planar
+    ``p - v dt`` when the yaw rate is 0). ``dt_ms`` may be negative (where the point was).
+
+    Parameters
+    ----------
+    x_mm, y_mm : float
+        The point's position now, mm.
+    v : Velocity
+        The vehicle's motion (m/s = mm/ms, rad/s).
+    dt_ms : float
+        Time ahead, ms.
+    yaw_rate_horizon_ms : float or None
+        None: the yaw rate holds throughout. A number: the turn lasts this long (ms), then the
+        vehicle keeps its heading (same v, no yaw rate). Defaults to None.
+
+    Returns
+    -------
+    tuple of float
+        ``(x_mm, y_mm)`` then.
+    """
+    _check_horizon(yaw_rate_horizon_ms)
+    h = yaw_rate_horizon_ms
+    if h is not None and dt_ms > h and v.yaw_rate_rad_s != 0.0:
+        x1, y1 = _turn(x_mm, y_mm, v, h)
+        return _turn(x1, y1, Velocity(v.vx_mps, v.vy_mps), dt_ms - h)
+    return _turn(x_mm, y_mm, v, dt_ms)
+
+
+def time_to_tool_ms(
+    x_mm: float,
+    y_mm: float,
+    v: Velocity,
+    x_tool_mm: float,
+    yaw_rate_horizon_ms: float | None = None,
+) -> float | None:
+    """Time until a ground point at ``(x_mm, y_mm)`` is at ``x = x_tool_mm`` (paper Eq. 8).
+
+    Newton steps on the closed-form motion of :func:`ground_point_after` from the planar guess
+    ``(x_mm - x_tool_mm) / v_x`` (which it returns exactly when the yaw rate is 0).
+
+    Parameters
+    ----------
+    x_mm, y_mm : float
+        The point now, vehicle frame, mm.
+    v : Velocity
+        The vehicle's motion; ``v.vx_mps`` must be > 0.
+    x_tool_mm : float
+        The tool's x, mm.
+    yaw_rate_horizon_ms : float or None
+        As for :func:`ground_point_after`. Defaults to None (the turn holds throughout).
+
+    Returns
+    -------
+    float or None
+        Milliseconds (negative: the point has passed the tool), or None when the point does not
+        reach the tool's x (a turn so sharp that the ground there does not move backwards).
+    """
+    if not v.vx_mps > 0:
+        raise ValueError(f"v.vx_mps = {v.vx_mps!r}: expected > 0 (the vehicle moves forward)")
+    _check_horizon(yaw_rate_horizon_ms)
+    t = (x_mm - x_tool_mm) / v.vx_mps
+    if v.yaw_rate_rad_s == 0.0:
+        return t
+    t_turn = _newton_to_x(x_mm, y_mm, v, x_tool_mm, t)
+    h = yaw_rate_horizon_ms
+    if h is None or (t_turn is not None and t_turn <= h):
+        return t_turn
+    x1, _ = _turn(x_mm, y_mm, v, h)
+    if x1 > x_tool_mm:  # not there when the turn ends: straight on from there
+        return h + (x1 - x_tool_mm) / v.vx_mps
+    return t_turn
+
+
+def _newton_to_x(x_mm: float, y_mm: float, v: Velocity, x_tool_mm: float, t: float) -> float | None:
+    """Root of ``x(t) = x_tool_mm`` on the constant-rate turn from the guess ``t`` (ms), or
+    None when the ground there does not move backwards."""
+    w = v.yaw_rate_rad_s / 1000.0  # rad/ms
+    for _ in range(_NEWTON_STEPS):
+        xt, yt = _turn(x_mm, y_mm, v, t)
+        f = xt - x_tool_mm
+        if abs(f) < _NEWTON_TOL_MM:
+            return t
+        slope = -v.vx_mps + w * yt  # dx/dt of the ground point
+        if slope >= 0.0:
+            return None
+        t -= f / slope
+    xt, _ = _turn(x_mm, y_mm, v, t)
+    return t if abs(xt - x_tool_mm) < 1e-3 else None
 
 
 @dataclass
@@ -98,6 +307,7 @@ class _Planned:
     y_mm: float
     size_mm2: float
     p_weed: float
+    t_hit_ns: int = 0
     last_published: TargetMessage | None = None
 
 
@@ -108,6 +318,20 @@ class _Rank:
     delay_ns: int
     rank: Any  # unitconfig _Rank: lane_y_mm / nearest_lane
     busy_ns: int  # how long one shot keeps the actuator busy
+    radius_mm: float  # footprint radius: bolt or spray spot
+    contact_ms: float = 0.0  # how long a bolt stays on the ground (its streak)
+
+
+@dataclass
+class _Option:
+    """One way to treat a weed: a plan on one rank, and what stands against it."""
+
+    plan: _Planned
+    rank: _Rank
+    offset_mm: float  # lane centre to the weed, at the tool
+    crop_clearance_mm: float  # nearest crop centre to the footprint's edge (inf: none near)
+    safe: bool
+    busy: bool = False
 
 
 @dataclass
@@ -117,16 +341,22 @@ class ControlCounters:
     cancelled: int = 0
     late: int = 0
     busy: int = 0
-    protected: int = 0  # weeds left untreated because the tool would touch a crop
+    protected: int = 0  # weeds left untreated because every tool would touch a crop's heart
     sprays_stamped: int = 0  # large weeds stamped because the spray would reach a crop
     standstill: int = 0
-    rank_switches: int = 0  # stamps moved to the other cylinder rank (the weed drifted sideways)
+    rank_switches: int = 0  # stamps moved to the other cylinder rank (CANCEL + ADD)
     by_list: dict[str, int] = field(default_factory=dict)
 
 
-def _offset(p: _Planned, rank: _Rank) -> float:
-    """How far beside the planned lane's centre the weed passes, mm."""
-    return abs(rank.rank.lane_y_mm(p.lane) - p.y_mm)
+def _segment_distance(
+    px: float, py: float, a: tuple[float, float], b: tuple[float, float]
+) -> float:
+    """Distance from the point ``(px, py)`` to the segment ``a``-``b``, mm."""
+    ax, ay = a
+    dx, dy = b[0] - ax, b[1] - ay
+    den = dx * dx + dy * dy
+    t = 0.0 if den <= 0.0 else min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / den))
+    return math.hypot(ax + t * dx - px, ay + t * dy - py)
 
 
 class PredictiveController:
@@ -135,7 +365,8 @@ class PredictiveController:
     Parameters
     ----------
     unit_config : unitconfig.UnitConfig
-        Tools (positions, lanes, latencies), tool choice and the unit name.
+        Tools (positions, lanes, latencies), tool choice (spray threshold, crop heart radius) and
+        the unit name.
     control : ControlSection
         The ``[tracker.control]`` tunables. Defaults to ``ControlSection()``.
     first_target_id : int
@@ -158,51 +389,60 @@ class PredictiveController:
         self.lanes = unit_config.unit.lanes
         self.spray_min_area_mm2 = unit_config.tool_choice.spray_min_area_mm2
         c = self.control
+        #: a footprint this close to a crop's centre withholds the shot (mm)
+        self.crop_keepout_mm = unit_config.tool_choice.crop_heart_radius_mm + c.crop_margin_mm
         fs, rs, sp = tools.front_stamp, tools.rear_stamp, tools.spray
 
-        def stamp_delay(rank: Any, override: float | None) -> float:
-            return override if override is not None else rank.valve_latency_ms + rank.extend_ms
+        def stamp_rank(name: TargetList, rank: Any, override: float | None) -> _Rank:
+            delay = override if override is not None else rank.valve_latency_ms + rank.extend_ms
+            busy = rank.valve_latency_ms + rank.extend_ms + rank.retract_ms
+            return _Rank(
+                name,
+                rank.x_mm,
+                round(delay * _NS_PER_MS),
+                rank,
+                round(busy * _NS_PER_MS),
+                rank.bolt_diameter_mm / 2.0,
+                rank.dwell_ms,
+            )
 
-        self.front = _Rank(
-            TargetList.FRONT_STAMP,
-            fs.x_mm,
-            round(stamp_delay(fs, c.delay_front_ms) * _NS_PER_MS),
-            fs,
-            round((fs.valve_latency_ms + fs.extend_ms + fs.retract_ms) * _NS_PER_MS),
-        )
-        self.rear = _Rank(
-            TargetList.REAR_STAMP,
-            rs.x_mm,
-            round(stamp_delay(rs, c.delay_rear_ms) * _NS_PER_MS),
-            rs,
-            round((rs.valve_latency_ms + rs.extend_ms + rs.retract_ms) * _NS_PER_MS),
-        )
+        self.front = stamp_rank(TargetList.FRONT_STAMP, fs, c.delay_front_ms)
+        self.rear = stamp_rank(TargetList.REAR_STAMP, rs, c.delay_rear_ms)
         spray_delay = (
             c.delay_spray_ms
             if c.delay_spray_ms is not None
             else sp.open_latency_ms + sp.spray_travel_ms
         )
-        self.spray = _Rank(TargetList.SPRAY, sp.x_mm, round(spray_delay * _NS_PER_MS), sp, 0)
+        self.spray = _Rank(
+            TargetList.SPRAY, sp.x_mm, round(spray_delay * _NS_PER_MS), sp, 0,
+            sp.spot_diameter_mm / 2.0,
+        )  # fmt: skip
         self._spray_cfg = sp
         self._next_id = first_target_id
         self._seq = 0
         self._planned: dict[int, _Planned] = {}  # object id -> plan
         self._done: set[int] = set()  # objects whose target has fired: never planned again
         self._counted: set[tuple[str, int]] = set()
+        self._decisions: dict[int, ControlDecision] = {}
         self.counters = ControlCounters()
 
     # ------------------------------------------------------------------ geometry of Eq. 8
     @staticmethod
     def time_to_reach_ns(x_mm: float, x_tool_mm: float, vx_mps: float) -> float:
-        """Time until a ground point at ``x_mm`` (vehicle frame) reaches ``x_tool_mm``."""
+        """Time until a ground point at ``x_mm`` (vehicle frame) reaches ``x_tool_mm`` with no
+        yaw (the planar case of Eq. 8), ns."""
         # m/s == mm/ms; ns = mm / (mm/ms) * 1e6
         return (x_mm - x_tool_mm) / vx_mps * _NS_PER_MS
 
-    def _hit(self, w: WeedState, v: Velocity, x_tool_mm: float) -> tuple[int, float]:
-        """(time the object is under ``x_tool_mm``, its lateral position then)."""
-        dt_ns = self.time_to_reach_ns(w.x_mm, x_tool_mm, v.vx_mps)
-        y_then = w.y_mm - v.vy_mps * dt_ns / _NS_PER_MS
-        return w.t_ns + round(dt_ns), y_then
+    def _hit(self, w: WeedState, v: Velocity, x_tool_mm: float) -> tuple[int, float] | None:
+        """(time the object is under ``x_tool_mm``, its lateral position then), or None when it
+        never gets there."""
+        h = self.control.yaw_rate_horizon_ms
+        dt_ms = time_to_tool_ms(w.x_mm, w.y_mm, v, x_tool_mm, h)
+        if dt_ms is None:
+            return None
+        _, y_then = ground_point_after(w.x_mm, w.y_mm, v, dt_ms, h)
+        return w.t_ns + round(dt_ms * _NS_PER_MS), y_then
 
     def _busy(self, rank: _Rank, lane: int, start_ns: int, end_ns: int, obj: int) -> bool:
         for p in self._planned.values():
@@ -212,22 +452,22 @@ class PredictiveController:
                 return True
         return False
 
-    def _plan_stamp(self, rank: _Rank, w: WeedState, v: Velocity) -> _Planned:
-        t_hit, y = self._hit(w, v, rank.x_mm)
+    def _plan_stamp(self, rank: _Rank, w: WeedState, v: Velocity) -> _Planned | None:
+        hit = self._hit(w, v, rank.x_mm)
+        if hit is None:
+            return None
+        t_hit, y = hit
         lane = rank.rank.nearest_lane(y, self.lanes)
         t_fire = t_hit - rank.delay_ns
         return _Planned(0, w.object_id, rank.name, lane, t_fire, t_fire + rank.busy_ns, 0,
-                        rank.x_mm, y, w.area_mm2, w.p_weed)  # fmt: skip
+                        rank.x_mm, y, w.area_mm2, w.p_weed, t_hit)  # fmt: skip
 
-    def _stamp_options(self, w: WeedState, v: Velocity) -> list[tuple[_Planned, _Rank]]:
-        """Both cylinder ranks' plans, the one whose lane is nearer the weed first (the front
-        rank on a tie)."""
-        opts = [(self._plan_stamp(rank, w, v), rank) for rank in (self.front, self.rear)]
-        return sorted(opts, key=lambda o: _offset(*o))
-
-    def _plan_spray(self, w: WeedState, v: Velocity) -> _Planned:
+    def _plan_spray(self, w: WeedState, v: Velocity) -> _Planned | None:
         sp = self._spray_cfg
-        t_hit, y = self._hit(w, v, self.spray.x_mm)
+        hit = self._hit(w, v, self.spray.x_mm)
+        if hit is None:
+            return None
+        t_hit, y = hit
         lane = sp.nearest_lane(y, self.lanes)
         # Spray over the weed's length (minus what the spot covers), centred on the weed.
         extra_mm = max(0.0, w.length_mm + 2 * self.control.spray_margin_mm - sp.spot_diameter_mm)
@@ -236,65 +476,138 @@ class PredictiveController:
         t_fire = t_hit - self.spray.delay_ns - round(duration_ms * _NS_PER_MS / 2)
         busy_until = t_fire + round((duration_ms + sp.close_latency_ms + sp.min_off_ms) * 1e6)
         return _Planned(0, w.object_id, TargetList.SPRAY, lane, t_fire, busy_until,
-                        math.ceil(duration_ms), self.spray.x_mm, y, w.area_mm2, w.p_weed)  # fmt: skip
+                        math.ceil(duration_ms), self.spray.x_mm, y, w.area_mm2, w.p_weed,
+                        t_hit)  # fmt: skip
 
-    def _touches_crop(self, w: WeedState, reach_mm: float, crops: Sequence[CropZone]) -> bool:
-        return any(
-            math.hypot(w.x_mm - c.x_mm, w.y_mm - c.y_mm) < c.radius_mm + reach_mm for c in crops
-        )
+    def _contact_ms(self, p: _Planned, rank: _Rank) -> tuple[float, float]:
+        """When the footprint is on the ground, ms relative to the hit time: a bolt from its
+        contact for ``dwell_ms``; a spray from half its duration before the hit to half after
+        (plus the closing latency beyond the opening latency)."""
+        if rank.name == TargetList.SPRAY:
+            sp = self._spray_cfg
+            half = p.duration_ms / 2.0
+            return -half, half + max(0.0, sp.close_latency_ms - sp.open_latency_ms)
+        return 0.0, rank.contact_ms
+
+    def _crop_clearance(
+        self, p: _Planned, rank: _Rank, w: WeedState, v: Velocity, crops: Sequence[CropZone]
+    ) -> float:
+        """Distance from the nearest crop centre to the edge of ``p``'s footprint on the ground
+        (mm; inf with no crop near). The footprint is the tool's disk swept over the ground while
+        it is down: in the vehicle frame at the hit time, the ground points that pass under the
+        tool's centre ``(x_tool, lane y)`` during the contact, with the same motion as the weed."""
+        if not crops:
+            return math.inf
+        tool = (rank.x_mm, rank.rank.lane_y_mm(p.lane))
+        t0, t1 = self._contact_ms(p, rank)
+        speed = math.hypot(v.vx_mps, v.vy_mps)
+        w_ms = abs(v.yaw_rate_rad_s) / 1000.0
+        sweep = max(abs(t0), abs(t1)) * (speed + w_ms * (math.hypot(*tool) + 200.0))
+        # every footprint point is within this of the weed (rigid ground: frame-invariant)
+        reach = abs(tool[1] - p.y_mm) + sweep + rank.radius_mm
+        near = [
+            c for c in crops
+            if math.hypot(c.x_mm - w.x_mm, c.y_mm - w.y_mm) < reach + self.crop_keepout_mm + 1.0
+        ]  # fmt: skip
+        if not near:
+            return math.inf
+        n = max(2, math.ceil(speed * (t1 - t0) / _FOOTPRINT_STEP_MM) + 1)
+        path = [
+            ground_point_after(tool[0], tool[1], v, -(t0 + (t1 - t0) * k / (n - 1)))
+            for k in range(n)
+        ]
+        dt_ms = (p.t_hit_ns - w.t_ns) / _NS_PER_MS
+        best = math.inf
+        for c in near:
+            cx, cy = ground_point_after(c.x_mm, c.y_mm, v, dt_ms, self.control.yaw_rate_horizon_ms)
+            d = min(_segment_distance(cx, cy, a, b) for a, b in zip(path, path[1:], strict=False))
+            best = min(best, d - rank.radius_mm)
+        return best
+
+    def _option(
+        self,
+        rank: _Rank,
+        p: _Planned | None,
+        w: WeedState,
+        v: Velocity,
+        crops: Sequence[CropZone],
+    ) -> _Option | None:
+        if p is None:
+            return None
+        clearance = self._crop_clearance(p, rank, w, v, crops)
+        offset = abs(rank.rank.lane_y_mm(p.lane) - p.y_mm)
+        return _Option(p, rank, offset, clearance, clearance > self.crop_keepout_mm)
+
+    def _stamp_options(self, w: WeedState, v: Velocity, crops: Sequence[CropZone]) -> list[_Option]:
+        """Both cylinder ranks' options, the one whose lane is nearer the weed first (the front
+        rank on a tie); each marked crop-safe or not and busy or not."""
+        opts = []
+        for rank in (self.front, self.rear):
+            o = self._option(rank, self._plan_stamp(rank, w, v), w, v, crops)
+            if o is not None:
+                p = o.plan
+                o.busy = self._busy(rank, p.lane, p.t_fire_ns, p.busy_until_ns, w.object_id)
+                opts.append(o)
+        return sorted(opts, key=lambda o: o.offset_mm)
+
+    @staticmethod
+    def _crop_distance(w: WeedState, crops: Sequence[CropZone]) -> float | None:
+        if not crops:
+            return None
+        return min(math.hypot(w.x_mm - c.x_mm, w.y_mm - c.y_mm) for c in crops)
 
     def _choose(
         self,
         w: WeedState,
         v: Velocity,
         previous: _Planned | None,
-        crops: Sequence[CropZone] = (),
-        now_ns: int = 0,
-    ) -> _Planned | None:
-        bolt_mm = self.front.rank.bolt_diameter_mm / 2.0
-        if w.area_mm2 >= self.spray_min_area_mm2 and (
-            previous is None or previous.list == TargetList.SPRAY
-        ):
-            sp = self._spray_cfg
-            reach = sp.spot_diameter_mm / 2.0 + w.length_mm / 2.0 + self.control.spray_margin_mm
-            if not self._touches_crop(w, reach, crops):
-                return self._plan_spray(w, v)
-            if previous is not None:
-                return None  # a crop came near a published spray: the caller cancels it
-            self._count("sprays_stamped", w.object_id)  # the 10 mm bolt is precise beside a crop
-        if self._touches_crop(w, bolt_mm, crops):
-            if self._count("protected", w.object_id):
-                logger.info(
-                    "object %d: a crop is within reach of the tools; not treated", w.object_id
-                )
-            return None
-        if previous is not None:
-            # An UPDATE keeps its list: the rank stays, unless the weed has drifted sideways
-            # (the vehicle yaws between camera 1 and the tools) so that the other rank's lane is
-            # clearly nearer; plan() then cancels the target and adds one on the other rank.
-            rank = self.front if previous.list == TargetList.FRONT_STAMP else self.rear
-            same = self._plan_stamp(rank, w, v)
-            best, best_rank = self._stamp_options(w, v)[0]
-            if (
-                best_rank is not rank
-                and _offset(same, rank) - _offset(best, best_rank) > self.control.rank_switch_mm
-                and best.t_fire_ns - now_ns >= self.control.min_lead_ms * _NS_PER_MS
-                and not self._busy(
-                    best_rank, best.lane, best.t_fire_ns, best.busy_until_ns, w.object_id
-                )
-            ):
-                return best
-            return same
-        # The rear rank is offset by half a pitch: the rank whose lane is nearer the weed puts
-        # the 10 mm bolt on it (the other may be up to a half pitch, 22 mm, beside it).
-        for p, rank in self._stamp_options(w, v):
-            if not self._busy(rank, p.lane, p.t_fire_ns, p.busy_until_ns, w.object_id):
-                return p
-        if self._count("busy", w.object_id):
-            logger.info(
-                "object %d: both cylinder ranks busy at that time; not treated", w.object_id
+        crops: Sequence[CropZone],
+        now_ns: int,
+    ) -> tuple[_Option | None, str, str]:
+        """The option to publish, or None with the reason: ``(option, kind, detail)`` where kind
+        is ``"planned"``, ``"withheld_crop"`` or ``"no_tool"``."""
+        lead_ns = self.control.min_lead_ms * _NS_PER_MS
+
+        def in_time(o: _Option) -> bool:  # a new target (ADD) must leave the lead time
+            return (
+                previous is None
+                or o.rank.name == previous.list
+                or (o.plan.t_fire_ns - now_ns >= lead_ns)
             )
-        return None
+
+        spray_first = (
+            previous.list == TargetList.SPRAY
+            if previous is not None
+            else w.area_mm2 >= self.spray_min_area_mm2
+        )
+        spray_near_crop = False
+        if spray_first:
+            o = self._option(self.spray, self._plan_spray(w, v), w, v, crops)
+            if o is None:
+                return None, "no_tool", "the weed does not reach the nozzles"
+            if o.safe:
+                return o, "planned", ""
+            spray_near_crop = True
+        opts = self._stamp_options(w, v, crops)
+        if not opts:
+            return None, "no_tool", "the weed does not reach the cylinders"
+        usable = [o for o in opts if o.safe and not o.busy and in_time(o)]
+        if not usable:
+            if not any(o.safe for o in opts):
+                what = "the spray and the bolts" if spray_near_crop else "the bolts"
+                return None, "withheld_crop", f"{what} would come near a crop's centre"
+            if all(o.busy for o in opts if o.safe):
+                return None, "no_tool", _BUSY
+            return None, "no_tool", "the usable cylinder rank is too late for a new target"
+        if spray_near_crop:
+            self._count("sprays_stamped", w.object_id)  # the 10 mm bolt is precise beside a crop
+        best = usable[0]
+        if previous is not None and best.rank.name != previous.list:
+            # the rank is chosen again on every re-plan; a small hysteresis against flapping
+            same = next((o for o in usable if o.rank.name == previous.list), None)
+            if same is not None and same.offset_mm - best.offset_mm <= self.control.rank_switch_mm:
+                best = same
+        return best, "planned", ""
 
     def _count(self, counter: str, object_id: int) -> bool:
         """Count an event once per object; True the first time."""
@@ -304,6 +617,9 @@ class PredictiveController:
         self._counted.add(key)
         setattr(self.counters, counter, getattr(self.counters, counter) + 1)
         return True
+
+    def _decide(self, object_id: int, kind: str, t_ns: int, **kw: Any) -> None:
+        self._decisions[object_id] = ControlDecision(kind, t_ns, **kw)
 
     # ------------------------------------------------------------------ messages
     def _message(self, p: _Planned, action: Action) -> TargetMessage:
@@ -323,6 +639,21 @@ class PredictiveController:
             seq=self._seq,
         )
 
+    def _add(self, p: _Planned) -> TargetMessage:
+        p.target_id = self._next_id
+        self._next_id += 1
+        self._planned[p.object_id] = p
+        self.counters.added += 1
+        self.counters.by_list[p.list.value] = self.counters.by_list.get(p.list.value, 0) + 1
+        msg = self._message(p, Action.ADD)
+        p.last_published = msg
+        return msg
+
+    def _cancel(self, object_id: int) -> list[TargetMessage]:
+        p = self._planned.pop(object_id)
+        self.counters.cancelled += 1
+        return [self._message(p, Action.CANCEL)]
+
     def plan(
         self,
         weed: WeedState,
@@ -332,70 +663,100 @@ class PredictiveController:
     ) -> list[TargetMessage]:
         """Plan (ADD) or re-plan (UPDATE) the target of one weed; returns what to publish.
 
-        ``crops``: crops no tool may touch (paper 3.1: the spray spot is small enough to spare
-        crops growing close to weeds). A large weed whose spray would reach a crop is stamped; a
-        weed within a bolt's reach of a crop is not treated; a published target that comes to
-        reach a crop is cancelled."""
+        Parameters
+        ----------
+        weed : WeedState
+            The weed, in the vehicle frame at ``weed.t_ns``.
+        velocity : Velocity
+            The vehicle's motion (velocity and yaw rate).
+        now_ns : int
+            PC monotonic time now.
+        crops : sequence of CropZone
+            Tracked crops at the same time as the weed (paper 3.1: the spray spot is small enough
+            to spare crops growing close to weeds). A large weed whose spray would come near a
+            crop's centre is stamped; a weed whose every shot would is not treated (decision
+            ``withheld_crop``); a published target that comes to is cancelled.
+
+        Returns
+        -------
+        list of TargetMessage
+            ADD, UPDATE or CANCEL (a rank switch is a CANCEL and an ADD); empty when nothing
+            changes. :meth:`decision_of` says what was decided.
+        """
         c = self.control
-        if weed.object_id in self._done:
+        oid = weed.object_id
+        if oid in self._done:
             return []
         if velocity.vx_mps < c.min_speed_mps:
             # standstill: the object will not reach the tool at the planned time; withdraw a
             # pending target (a new one, with a new id, is planned when the vehicle moves again)
-            self._count("standstill", weed.object_id)
-            pending = self._planned.get(weed.object_id)
+            self._count("standstill", oid)
+            pending = self._planned.get(oid)
             if pending is None or pending.t_fire_ns <= now_ns:
+                if pending is None:
+                    self._decide(oid, "standstill", now_ns, detail="vehicle stopped")
                 return []  # nothing planned, or it has fired (expire() will mark it done)
-            return self.drop(weed.object_id, now_ns)
-        prev = self._planned.get(weed.object_id)
+            out = self._cancel(oid)
+            self._decide(oid, "standstill", now_ns, target_id=pending.target_id,
+                         detail="vehicle stopped: target cancelled")  # fmt: skip
+            return out
+        prev = self._planned.get(oid)
         if prev is not None and prev.t_fire_ns - now_ns < c.freeze_before_fire_ms * _NS_PER_MS:
             return []  # the PLC has it; too close to fire to change it safely
-        new = self._choose(weed, velocity, prev, crops, now_ns)
-        if new is None:
-            if prev is not None and self._touches_crop(
-                weed, self._spray_cfg.spot_diameter_mm / 2.0, crops
-            ):
-                return self.drop(weed.object_id, now_ns)
-            return []
-        if new.t_fire_ns - now_ns < c.min_lead_ms * _NS_PER_MS:
-            if prev is None and self._count("late", weed.object_id):
-                logger.info(
-                    "object %d: fire time %.1f ms from now is too late (min lead %.1f ms)",
-                    weed.object_id,
-                    (new.t_fire_ns - now_ns) / _NS_PER_MS,
-                    c.min_lead_ms,
-                )
-            return []
+        best, kind, detail = self._choose(weed, velocity, prev, crops, now_ns)
+        if best is None:
+            near_crop = kind == "withheld_crop"
+            crop_mm = self._crop_distance(weed, crops) if near_crop else None
+            if near_crop and self._count("protected", oid):
+                logger.info("object %d: not treated: %s", oid, detail)
+            if detail == _BUSY and self._count("busy", oid):
+                logger.info("object %d: not treated: %s", oid, detail)
+            if prev is None:
+                self._decide(oid, kind, now_ns, crop_distance_mm=crop_mm, detail=detail)
+                return []
+            # never leave a published target to fire on a stale plan
+            self._decide(
+                oid, "cancelled_crop" if near_crop else "cancelled_no_tool", now_ns,
+                target_id=prev.target_id, crop_distance_mm=crop_mm, detail=detail,
+            )  # fmt: skip
+            return self._cancel(oid)
+        new = best.plan
+        lead_ns = new.t_fire_ns - now_ns
         if prev is None:
-            new.target_id = self._next_id
-            self._next_id += 1
-            self._planned[weed.object_id] = new
-            self.counters.added += 1
-            self.counters.by_list[new.list.value] = self.counters.by_list.get(new.list.value, 0) + 1
-            msg = self._message(new, Action.ADD)
-            new.last_published = msg
+            if lead_ns < c.min_lead_ms * _NS_PER_MS:
+                if self._count("late", oid):
+                    logger.info(
+                        "object %d: fire time %.1f ms from now is too late (min lead %.1f ms)",
+                        oid,
+                        lead_ns / _NS_PER_MS,
+                        c.min_lead_ms,
+                    )
+                self._decide(oid, "late", now_ns, detail=f"fire time {lead_ns / 1e6:.1f} ms away")
+                return []
+            msg = self._add(new)
+            self._decide(oid, "planned", now_ns, target_id=new.target_id, detail=new.list.value)
             return [msg]
-        moved_mm = abs(new.t_fire_ns - prev.t_fire_ns) / _NS_PER_MS * velocity.vx_mps
         if new.list != prev.list:
-            if TargetList.SPRAY in (new.list, prev.list):
-                return []  # spray <-> stamp after an area change: keep the first choice
-            # the other cylinder rank (see _choose): a new target there, the old one cancelled
-            self._planned.pop(weed.object_id)
-            self.counters.cancelled += 1
-            self.counters.rank_switches += 1
-            out = [self._message(prev, Action.CANCEL)]
-            new.target_id = self._next_id
-            self._next_id += 1
-            self._planned[weed.object_id] = new
-            self.counters.added += 1
-            self.counters.by_list[new.list.value] = self.counters.by_list.get(new.list.value, 0) + 1
-            msg = self._message(new, Action.ADD)
-            new.last_published = msg
-            return out + [msg]
+            # the other cylinder rank (or a stamp instead of a spray a crop came near): a new
+            # target there (its lead time was checked in _choose), the old one cancelled
+            if TargetList.SPRAY not in (new.list, prev.list):
+                self.counters.rank_switches += 1
+            out = self._cancel(oid)
+            out.append(self._add(new))
+            self._decide(oid, "planned", now_ns, target_id=new.target_id,
+                         detail=f"moved from {prev.list.value} to {new.list.value}")  # fmt: skip
+            return out
+        if new.t_fire_ns <= now_ns:
+            # the re-plan says it should have fired already: the stale plan would miss
+            self._decide(oid, "cancelled_no_tool", now_ns, target_id=prev.target_id,
+                         detail="re-planned fire time has passed")  # fmt: skip
+            return self._cancel(oid)
+        moved_mm = abs(new.t_fire_ns - prev.t_fire_ns) / _NS_PER_MS * velocity.vx_mps
+        self._decide(oid, "planned", now_ns, target_id=prev.target_id, detail=new.list.value)
         if new.lane == prev.lane and moved_mm < c.update_threshold_mm:
             return []
         new.target_id = prev.target_id
-        self._planned[weed.object_id] = new
+        self._planned[oid] = new
         self.counters.updated += 1
         msg = self._message(new, Action.UPDATE)
         new.last_published = msg
@@ -408,6 +769,8 @@ class PredictiveController:
         if p is None or p.t_fire_ns <= now_ns:
             return []
         self.counters.cancelled += 1
+        self._decide(object_id, "cancelled_no_tool", now_ns, target_id=p.target_id,
+                     detail="dropped by the tracker")  # fmt: skip
         return [self._message(p, Action.CANCEL)]
 
     def expire(self, now_ns: int) -> list[int]:
@@ -425,7 +788,12 @@ class PredictiveController:
     def forget(self, object_id: int) -> None:
         """Release the memory of a finished object (the tracker no longer knows it)."""
         self._done.discard(object_id)
+        self._decisions.pop(object_id, None)
         self._counted = {k for k in self._counted if k[1] != object_id}
+
+    def decision_of(self, object_id: int) -> ControlDecision | None:
+        """The latest decision about an object (None if it was never planned, or forgotten)."""
+        return self._decisions.get(object_id)
 
     def target_of(self, object_id: int) -> TargetMessage | None:
         """The last message published for an object's pending target (None if none)."""

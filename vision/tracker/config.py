@@ -57,10 +57,25 @@ class ControlSection(_Strict):
         "a longer one is INVALID there and the weed is not treated at all",
     )
     rank_switch_mm: float = Field(
-        default=6.0,
+        default=3.0,
         ge=0,
-        description="move a published stamp to the other cylinder rank (CANCEL + ADD) when that "
-        "rank's lane comes this much nearer the weed",
+        description="hysteresis of the rank choice, made again on every re-plan: move a "
+        "published stamp to the other cylinder rank (CANCEL + ADD) when that rank's lane is more "
+        "than this nearer the weed",
+    )
+    yaw_rate_horizon_ms: float | None = Field(
+        default=None,
+        ge=0,
+        description="None: Eq. 8 holds the yaw rate over the whole prediction (exact for a "
+        "constant-rate turn); a number: the turn is extrapolated this long, then the heading is "
+        "held (steering that reverses within seconds, see docs/tracking.md)",
+    )
+    crop_margin_mm: float = Field(
+        default=10.0,
+        ge=0,
+        strict=True,
+        description="tracking uncertainty of a crop's centre: a shot whose footprint would come "
+        "within [tool_choice] crop_heart_radius_mm + this of a tracked crop's centre is withheld",
     )
 
 
