@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -268,3 +270,35 @@ def test_velocity_ignores_the_provisional_pose_of_an_incomplete_interval() -> No
         p.velocity_mps(window_s=0.04)
     )
     assert p.velocity_mps(window_s=0.04, complete_only=True)[1] == pytest.approx(0.0, abs=2e-3)
+
+
+def test_pose_track_gives_the_yaw_rate_and_no_sideways_speed_on_a_constant_turn() -> None:
+    """A constant-rate turn (0.25 m/s, 50 mrad/s, no sideslip) measured by cameras at x = 0 and
+    x = -800 mm: the yaw rate comes out of the pose track, and the velocity has no sideways part
+    (the displacement over the window in the frame at the window's end read one of
+    v_x * yaw_rate * window / 2 = 0.9 mm/s, extrapolated over the metre to the tools). With the
+    default zero-mean yaw prior (2 mrad per step) the yaw change comes out 0.8 % short."""
+    ms = 1_000_000
+    v_mm_ms, w_rad_ms, step_ms = 0.25, 5e-5, 50.0
+    dth = w_rad_ms * step_ms
+    chord = 2 * v_mm_ms / w_rad_ms * math.sin(dth / 2)  # the arc's chord, in the start frame
+    dx, dy = chord * math.cos(dth / 2), chord * math.sin(dth / 2)
+
+    def step(t0: int, t1: int, cam_x: float) -> MotionStep:
+        return MotionStep(t0, t1, dx, dy + dth * cam_x, 0.01, 0.01, "visual", cam_x_mm=cam_x)
+
+    for prior, yaw_tol, vy_tol in ((1.0, 1e-4, 2e-6), (2e-3, 0.02, 3e-4)):
+        p = PoseTrack(yaw_sigma_rad=prior)
+        p.start(0)
+        for k in range(8):
+            t0, t1 = int(k * step_ms * ms), int((k + 1) * step_ms * ms)
+            p.add(step(t0, t1, 0.0))
+            p.add(step(t0, t1, -800.0))
+        yaw_rate = p.yaw_rate_rad_s(window_s=0.15, complete_only=True)
+        assert yaw_rate == pytest.approx(0.05, rel=yaw_tol)
+        vx, vy = p.velocity_mps(window_s=0.15, complete_only=True)
+        assert vx == pytest.approx(0.25, rel=1e-4)
+        assert vy == pytest.approx(0.0, abs=vy_tol)
+        # camera 3 of the next interval first: the provisional pose is not used for the yaw rate
+        p.add(step(400 * ms, 450 * ms, -800.0))
+        assert p.yaw_rate_rad_s(window_s=0.15, complete_only=True) == yaw_rate

@@ -2,7 +2,8 @@
 wheel-odometry fusion (paper section 4.2.3).
 
 Between two consecutive frames of one camera, the ground moves rigidly in the image (a nadir
-camera over near-planar ground, no yaw rate). The shift is found directly from the intensities at
+camera over near-planar ground; the yaw change of one frame interval, a few mrad, is left to the
+fusion of the cameras' steps in :class:`PoseTrack`). The shift is found directly from the intensities at
 a reduced resolution: phase correlation for a robust start, then a Gauss-Newton refinement of the
 photometric error (``cv2.findTransformECC`` with a translation model: the ECC criterion is also
 invariant to an affine change of brightness). The shift in pixels becomes a vehicle displacement
@@ -445,34 +446,46 @@ class PoseTrack:
                 return j
         return n - 1
 
-    def velocity_mps(
-        self, window_s: float = 0.25, complete_only: bool = False
-    ) -> tuple[float, float]:
-        """Mean velocity over the last ``window_s`` in the current vehicle frame (m/s = mm/ms);
-        (0, 0) with no history. ``complete_only``: end at the newest interval that all cameras
-        have measured (see ``_last_complete``), not at a provisional pose."""
-        if len(self._t) < 2:
-            return 0.0, 0.0
+    def _window(self, window_s: float, complete_only: bool) -> tuple[int, int]:
+        """Indices ``(i, k)`` of the poses that bound the last ``window_s`` (see
+        :meth:`velocity_mps`); needs at least two poses."""
         k = self._last_complete() if complete_only else len(self._t) - 1
         if k < 1:
             k = len(self._t) - 1
         t1 = self._t[k]
         t0 = max(self._t[0], t1 - int(window_s * 1e9))
-        i = bisect.bisect_left(self._t, t0)
-        i = min(i, k - 1)
-        dt_ms = (t1 - self._t[i]) / 1e6
+        i = min(bisect.bisect_left(self._t, t0), k - 1)
+        return i, k
+
+    def velocity_mps(
+        self, window_s: float = 0.25, complete_only: bool = False
+    ) -> tuple[float, float]:
+        """Mean velocity over the last ``window_s`` in the vehicle frame (m/s = mm/ms); (0, 0)
+        with no history. ``complete_only``: end at the newest interval that all cameras have
+        measured (see ``_last_complete``), not at a provisional pose.
+
+        The displacement over the window is expressed in the vehicle frame at the window's mean
+        heading: for a constant-rate turn the chord of the arc points that way, so the velocity
+        comes out without the sideways part ``v_x * yaw_rate * window / 2`` that the frame at the
+        window's end would give it (0.75 mm/s at 0.2 m/s, 50 mrad/s and 0.15 s)."""
+        if len(self._t) < 2:
+            return 0.0, 0.0
+        i, k = self._window(window_s, complete_only)
+        dt_ms = (self._t[k] - self._t[i]) / 1e6
         dxw = self._p[k][0] - self._p[i][0]
         dyw = self._p[k][1] - self._p[i][1]
-        th = self._p[k][2]
+        th = 0.5 * (self._p[i][2] + self._p[k][2])
         c, s = math.cos(th), math.sin(th)
         return (c * dxw + s * dyw) / dt_ms, (-s * dxw + c * dyw) / dt_ms
 
-    def yaw_rate_rad_s(self, window_s: float = 0.25) -> float:
+    def yaw_rate_rad_s(self, window_s: float = 0.25, complete_only: bool = False) -> float:
+        """Mean yaw rate over the last ``window_s`` (rad/s, counter-clockwise positive); 0 with
+        no history. ``complete_only`` as for :meth:`velocity_mps` (a provisional pose, measured
+        by one camera so far, has only the prior's share of the yaw change)."""
         if len(self._t) < 2:
             return 0.0
-        t1 = self._t[-1]
-        i = min(bisect.bisect_left(self._t, t1 - int(window_s * 1e9)), len(self._t) - 2)
-        return (self._p[-1][2] - self._p[i][2]) / ((t1 - self._t[i]) / 1e9)
+        i, k = self._window(window_s, complete_only)
+        return (self._p[k][2] - self._p[i][2]) / ((self._t[k] - self._t[i]) / 1e9)
 
 
 def to_vehicle(pose: tuple[float, float, float], xw: np.ndarray, yw: np.ndarray):

@@ -616,8 +616,12 @@ class Tracker:
         return float(xv), float(yv)
 
     def velocity(self) -> Velocity:
+        """The vehicle's motion for predictive control: mean velocity (m/s) and yaw rate (rad/s)
+        over the last ``_VELOCITY_WINDOW_S``, ending at the newest pose every camera has
+        measured."""
         vx, vy = self.pose.velocity_mps(window_s=_VELOCITY_WINDOW_S, complete_only=True)
-        return Velocity(vx, vy)
+        yaw_rate = self.pose.yaw_rate_rad_s(window_s=_VELOCITY_WINDOW_S, complete_only=True)
+        return Velocity(vx, vy, yaw_rate)
 
     def weed_states(self, t_ns: int | None = None) -> list[WeedState]:
         """Every finalised weed as the predictive controller wants it, at ``t_ns`` (default: the
