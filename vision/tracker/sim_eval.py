@@ -7,7 +7,8 @@ it, against the truth centroid of its plant; weeds only, as crops are dropped on
 ``intra_rmse_px_all_objects`` includes them) and hand-over RMSE (the measured pixel of each
 accepted inter-camera alignment). Pixels are full-resolution pixels (divided by the scale).
 
-``python -m vision.tracker.sim_eval --distance-m 1.4 --scale 0.25`` prints the figures.
+``python -m vision.tracker.sim_eval --distance-m 1.4 --scale 0.25`` prints the figures;
+``--prediction`` measures the lateral prediction of Eq. 8 instead (``prediction_errors``).
 """
 
 from __future__ import annotations
@@ -269,6 +270,101 @@ def score_targets(cfg, world, t0_ns: int, msgs: list[TargetMessage]):
     return out
 
 
+#: Time-to-go bins of :func:`prediction_errors`, s.
+PREDICTION_BINS_S = ((0.0, 0.3), (0.3, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 6.0))
+
+
+def prediction_errors(
+    unit_config: Any,
+    world: Any,
+    scale: float,
+    yaw_rate_horizon_ms: float = 500.0,
+    every: int = 5,
+) -> dict[str, Any]:
+    """Lateral prediction error of Eq. 8 at the front rank against the simulator's truth, by the
+    time the weed still has to go, for three motion models fed the same tracker states: planar
+    (no yaw rate), the yaw rate held throughout (a constant-rate turn) and the yaw rate held for
+    ``yaw_rate_horizon_ms``. The sidecar runs the pass (truth detector, 5 % flipped labels, the
+    unit's delays); every ``every``-th call of its controller is sampled. RMS in mm, with the
+    tracking error of the weed's position at the time of the estimate (``now_rms_mm``) and the
+    estimated yaw rate against the true one (``yaw_rate_*``)."""
+    from vision.delays import DelayInjector
+    from vision.predictive_control import Velocity, ground_point_after, time_to_tool_ms
+    from vision.sidecar import Sidecar
+
+    if every < 1:
+        raise ValueError(f"every = {every!r}: expected >= 1")
+    t0_ns = world.scenario.t0_ns
+    car = Sidecar(unit_config, TruthDetector(label_flip=0.05, seed=2), camera_scale=scale,
+                  delay=DelayInjector.from_config(unit_config.delays), first_target_id=1)  # fmt: skip
+    calls: list[tuple[Any, Any]] = []
+    plan = car.control.plan
+
+    def recording_plan(w: Any, v: Any, now_ns: int, crops: Any = ()) -> list[TargetMessage]:
+        calls.append((w, v))
+        return plan(w, v, now_ns, crops)
+
+    car.control.plan = recording_plan  # type: ignore[method-assign]
+    car.run(world.frames())
+    weeds = [p for p in world.plants_passed() if p.cls == "weed"]
+    centres = np.array([world.plant_centre_mm(p) for p in weeds]).reshape(-1, 2)
+    x_tool = unit_config.tools.front_stamp.x_mm
+    rows = []
+    for w, v in calls[::every]:
+        if not len(centres) or v.vx_mps <= 0:
+            continue
+        t_s = (w.t_ns - t0_ns) / 1e9
+        pose = world.pose(t_s)
+        f = pose.to_field(np.array([w.x_mm, w.y_mm, 0.0]))
+        d = np.hypot(centres[:, 0] - f[0], centres[:, 1] - f[1])
+        i = int(np.argmin(d))
+        if d[i] > 10.0:
+            continue
+        passing = world.machine.pass_over(centres[i, 0], centres[i, 1], x_tool, world.end_s + 10)
+        if passing is None:
+            continue
+        now = pose.rotation.T @ (np.array([*centres[i], pose.z_mm]) - pose.translation)
+        before, after = world.pose(t_s - 0.01), world.pose(t_s + 0.01)
+        row = {
+            "to_go_s": passing[0] - t_s,
+            "now": w.y_mm - float(now[1]),
+            "yaw_est": v.yaw_rate_rad_s,
+            "yaw_true": np.radians(after.yaw_deg - before.yaw_deg) / 0.02,
+        }
+        models = {"planar": (Velocity(v.vx_mps, v.vy_mps), None), "constant_rate": (v, None),
+                  "horizon": (v, yaw_rate_horizon_ms)}  # fmt: skip
+        for name, (vel, h) in models.items():
+            dt = time_to_tool_ms(w.x_mm, w.y_mm, vel, x_tool, h)
+            y = np.nan if dt is None else ground_point_after(w.x_mm, w.y_mm, vel, dt, h)[1]
+            row[name] = y - passing[1]
+        rows.append(row)
+
+    def rms(vals: list[float], digits: int = 2) -> float:
+        a = np.asarray(vals, dtype=float)
+        a = a[np.isfinite(a)]
+        return round(float(np.sqrt(np.mean(a * a))), digits) if len(a) else float("nan")
+
+    bins = []
+    for lo, hi in PREDICTION_BINS_S:
+        sel = [r for r in rows if lo <= r["to_go_s"] < hi]
+        if not sel:
+            continue
+        yaw_err = [r["yaw_est"] - r["yaw_true"] for r in sel]
+        bins.append(
+            {
+                "to_go_s": [lo, hi],
+                "samples": len(sel),
+                "planar_rms_mm": rms([r["planar"] for r in sel]),
+                "constant_rate_rms_mm": rms([r["constant_rate"] for r in sel]),
+                f"horizon_{yaw_rate_horizon_ms:g}ms_rms_mm": rms([r["horizon"] for r in sel]),
+                "now_rms_mm": rms([r["now"] for r in sel]),
+                "yaw_rate_true_rms_rad_s": rms([r["yaw_true"] for r in sel], 4),
+                "yaw_rate_error_rms_rad_s": rms(yaw_err, 4),
+            }
+        )
+    return {"front_rank_lateral": bins, "controller_calls": len(calls)}
+
+
 BASELINE_PATH = Path(__file__).resolve().parent / "baseline.json"
 
 #: The short low-resolution pass of the committed baseline (and of its regression test).
@@ -355,6 +451,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--terrain", choices=("flat", "rough"), default="flat")
     ap.add_argument("--delay-s", type=float, default=0.138)
     ap.add_argument(
+        "--prediction",
+        action="store_true",
+        help="lateral prediction error of Eq. 8 at the front rank by time to go (planar, "
+        "constant yaw rate, yaw rate held --yaw-horizon-ms), running the sidecar",
+    )
+    ap.add_argument("--yaw-horizon-ms", type=float, default=500.0)
+    ap.add_argument(
         "--write-baseline",
         action="store_true",
         help=f"run the baseline sequence and write {BASELINE_PATH.name} (after an improvement)",
@@ -371,7 +474,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )  # fmt: skip
     tcfg = cfg.section("tracker", TrackerConfig)
     with World(cfg, sc) as world:
-        res = evaluate(cfg, world.frames(), args.scale, args.delay_s, tracker_config=tcfg)
+        if args.prediction:
+            res = prediction_errors(cfg, world, args.scale, args.yaw_horizon_ms)
+        else:
+            res = evaluate(cfg, world.frames(), args.scale, args.delay_s, tracker_config=tcfg)
     logging.getLogger(__name__).info("%s", res)
     print(json.dumps(res, indent=1))  # noqa: T201 - command-line output
     return res
