@@ -13,11 +13,14 @@ the first that applies in this order:
    centroid when several do) to the tracker objects they went to, the targets planned for
    those objects, the gateway's fates and the shots on the ground:
 
-   - ``never_detected``: no detection in any camera-1 frame;
-   - ``merged``: its detections went only to objects of other plants (the object belongs to
-     the plant most of its detections came from), ``merged_into`` says which;
-   - ``no_track``: detected, but no object of its own was created (partial views at the image
-     border, rejected results) or its object was lost before it was classified;
+   - ``never_detected``: no detection of it, and its centre inside no detection of another
+     plant, in any camera-1 frame;
+   - ``merged``: no object of its own, and its detections went to objects of other plants, or
+     its centre lay inside detections of other plants that made objects (one blob of the weed
+     and a neighbour); an object belongs to the plant most of its detections came from,
+     ``merged_into`` says which;
+   - ``no_track``: detected, but no object of its own nor of a neighbour (partial views at the
+     image border, rejected results), or its object was lost before it was classified;
    - ``labelled_crop``: the Bayes filter decided crop;
    - ``withheld_crop``: the controller withheld the tool, or cancelled the target, to protect a
      crop (``crop_distance_mm``);
@@ -525,20 +528,34 @@ class _Context:
         # detections -> truth plants
         cam_id = int(getattr(trace, "detection_camera_id", 1))
         self.dets_of: dict[int, list[Any]] = {}  # plant id -> detection records
+        # plant id -> (detection, its plant): detections of other plants whose box contains the
+        # plant's centre in that frame (a blob that took the plant in with a neighbour)
+        self.inside_of: dict[int, list[tuple[Any, int | None]]] = {}
         per_object: dict[int, Counter[int]] = {}
         projected: dict[int, list[_Projected]] = {}
+        by_frame: dict[int, list[Any]] = {}
         for d in trace.detections:
-            truth = trace.truth.get(d.frame_id)
+            by_frame.setdefault(d.frame_id, []).append(d)
+        for fid, dets in by_frame.items():
+            truth = trace.truth.get(fid)
             if truth is None:
-                if d.frame_id not in projected:
-                    projected[d.frame_id] = _projected_truth(world, cam_id, d.frame_id)
-                truth = projected[d.frame_id]
-            pid = _truth_plant(truth, d.centroid_px)
-            if pid is None:
-                continue
-            self.dets_of.setdefault(pid, []).append(d)
-            if d.object_id is not None:
-                per_object.setdefault(d.object_id, Counter())[pid] += 1
+                projected[fid] = _projected_truth(world, cam_id, fid)
+                truth = projected[fid]
+            owners = []
+            for d in dets:
+                pid = _truth_plant(truth, d.centroid_px)
+                owners.append(pid)
+                if pid is None:
+                    continue
+                self.dets_of.setdefault(pid, []).append(d)
+                if d.object_id is not None:
+                    per_object.setdefault(d.object_id, Counter())[pid] += 1
+            for p in truth:
+                u, v = p.centroid_px
+                for d, pid in zip(dets, owners, strict=True):
+                    x, y, w, h = d.box_px
+                    if pid != p.plant_id and x <= u < x + w and y <= v < y + h:
+                        self.inside_of.setdefault(p.plant_id, []).append((d, pid))
         if projected:
             log.info(
                 "loss budget: %d camera-1 frames without recorded truth (projected)", len(projected)
@@ -591,7 +608,8 @@ class _Context:
             return WeedOutcome(
                 **base, outcome="treated", detections=len(dets), object_ids=objs, covered=True
             )
-        if not dets:
+        inside = self.inside_of.get(p.plant_id, [])
+        if not dets and not inside:
             seen = self.visible.get(p.plant_id)
             why = (
                 f"in {seen[0]} camera-1 frames' truth, at most {100 * seen[1]:.0f} % visible"
@@ -601,25 +619,36 @@ class _Context:
             return WeedOutcome(**base, outcome="never_detected", detail=f"no detection; {why}")
         own = [o for o in objs if self.owner.get(o) == p.plant_id]
         if not own:
-            if objs:
-                o = Counter(d.object_id for d in dets if d.object_id is not None).most_common(1)[0][
-                    0
-                ]
+            # its detections went to objects of other plants, or its centre lay inside the
+            # detections of other plants that made objects
+            went = Counter(d.object_id for d in dets if d.object_id is not None)
+            took = Counter(d.object_id for d, _ in inside if d.object_id is not None)
+            if went or took:
+                o = (went or took).most_common(1)[0][0]
                 other = self.owner.get(o)
                 cls = self.cls_of.get(other, "plant") if other is not None else "plant"
+                how = (
+                    f"its detections went to object {o} of {cls} {other}"
+                    if went
+                    else f"its centre was inside {sum(took.values())} detections of other "
+                    f"plants, object {o} of {cls} {other}"
+                )
+                mine = f"; {len(dets)} detections of its own made no object" if dets else ""
                 return WeedOutcome(
                     **base,
                     outcome="merged",
                     detections=len(dets),
-                    object_ids=objs,
+                    object_ids=tuple(sorted(set(went) | set(took))),
                     merged_into=other,
-                    detail=f"detections went to object {o} of {cls} {other}",
+                    detail=how + (mine if not went else ""),
                 )
+            n_in = f", inside {len(inside)} detections of other plants" if inside else ""
             return WeedOutcome(
                 **base,
                 outcome="no_track",
                 detections=len(dets),
-                detail=f"{len(dets)} detections, none made an object (image border or rejected)",
+                detail=f"{len(dets)} detections{n_in}, none made an object (image border, "
+                "rejected)",
             )
         results = [self._object(o, p) for o in own]
         best = max(results, key=lambda r: LOSS_ORDER.index(r["outcome"]))

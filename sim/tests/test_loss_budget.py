@@ -34,6 +34,7 @@ CASES = {
     "never_detected": (420.0, -20.0),
     "merged": (540.0, 30.0),  # its detections go to the object of "neighbour"
     "neighbour": (600.0, -40.0),  # treated as well
+    "inside_crop": (480.0, -60.0),  # never detected alone: inside a crop's detections
     "labelled_crop": (720.0, 0.0),
     "no_track": (840.0, 20.0),
     "withheld_crop": (960.0, -30.0),
@@ -162,6 +163,18 @@ def case(world):
     b.weed(2)
     b.target(2, 102, lane, on, y, lst)
     fates[102] = "fired"
+    # inside a crop's detections (one blob of both): merged at the detector
+    for _ in range(2):
+        fid = b.frame
+        b.frame += 1
+        b.trace.truth[fid] = (
+            TruthPlant(_BASE + CROP_INSIDE, "crop", (50.0, 50.0), (40, 40, 60, 60), 1.0),
+            TruthPlant(pid("inside_crop"), "weed", (55.0, 55.0), (50, 50, 60, 60), 1.0),
+        )
+        b.trace.detections.append(
+            DetectionRecord(fid, fid * 10**8, (48.0, 48.0), (38, 38, 25, 25), "crop", 14)
+        )
+    b.trace.crops[14] = 0
     # labelled crop
     b.detect(pid("labelled_crop"), 3)
     b.trace.crops[3] = 0
@@ -231,6 +244,7 @@ EXPECTED = {
     "neighbour": "treated",
     "never_detected": "never_detected",
     "merged": "merged",
+    "inside_crop": "merged",
     "labelled_crop": "labelled_crop",
     "no_track": "no_track",
     "withheld_crop": "withheld_crop",
@@ -274,6 +288,9 @@ def test_details_of_the_losses(case):
     assert w[pid("withheld_crop")].crop_distance_mm == 8.5
     assert "8.5 mm" in w[pid("withheld_crop")].detail
     assert w[pid("merged")].merged_into == pid("neighbour")
+    assert w[pid("inside_crop")].merged_into == _BASE + CROP_INSIDE
+    assert w[pid("inside_crop")].detections == 0
+    assert "inside 2 detections" in w[pid("inside_crop")].detail
     assert w[pid("rejected_plc")].plc_result == "busy"
     assert w[pid("rejected_plc")].plc_code == 4
     assert w[pid("missed_plc")].plc_result == "missed"
