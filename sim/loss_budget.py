@@ -16,8 +16,9 @@ the first that applies in this order:
    - ``never_detected``: no detection of it, and its centre inside no detection of another
      plant, in any camera-1 frame;
    - ``merged``: no object of its own, and its detections went to objects of other plants, or
-     its centre lay inside detections of other plants that made objects (one blob of the weed
-     and a neighbour); an object belongs to the plant most of its detections came from,
+     its centre lay inside detections of other plants that made objects in frames where it was
+     at least :data:`SEEN_ALONE_VISIBLE` visible and had no detection of its own (one blob of
+     the weed and a neighbour); an object belongs to the plant most of its detections came from,
      ``merged_into`` says which;
    - ``no_track``: detected, but no object of its own nor of a neighbour (partial views at the
      image border, rejected results), or its object was lost before it was classified;
@@ -130,6 +131,10 @@ SHOT_MATCH_NS = 40_000_000
 _ECHO_FATES = {"duplicate", "stale", "resent"}
 #: Fates of a target the PLC holds (it fires unless a later fate says otherwise).
 _HELD_FATES = {"accepted", "updated"}
+#: A plant at least this visible in a frame (the simulated detector's ``min_visible``) that has
+#: no detection of its own there, while its centre lies inside another plant's detection, was
+#: taken into that detection (one blob of both); a less visible one was hidden.
+SEEN_ALONE_VISIBLE = 0.6
 #: A detection whose centroid lies in no truth box belongs to the nearest truth centroid within
 #: this many pixels, else to no plant (soil, residue).
 _TRUTH_GATE_PX = 6.0
@@ -317,6 +322,10 @@ class LossBudget:
                 )
             lines.append("")
         return lines
+
+
+def _n(k: int, word: str) -> str:
+    return f"{k} {word}" + ("" if k == 1 else "s")
 
 
 # ---------------------------------------------------------------------- fates
@@ -551,6 +560,8 @@ class _Context:
                 if d.object_id is not None:
                     per_object.setdefault(d.object_id, Counter())[pid] += 1
             for p in truth:
+                if p.plant_id in owners or getattr(p, "visible", 1.0) < SEEN_ALONE_VISIBLE:
+                    continue  # detected on its own in this frame, or too hidden to be
                 u, v = p.centroid_px
                 for d, pid in zip(dets, owners, strict=True):
                     x, y, w, h = d.box_px
@@ -630,10 +641,10 @@ class _Context:
                 how = (
                     f"its detections went to object {o} of {cls} {other}"
                     if went
-                    else f"its centre was inside {sum(took.values())} detections of other "
+                    else f"its centre was inside {_n(sum(took.values()), 'detection')} of other "
                     f"plants, object {o} of {cls} {other}"
                 )
-                mine = f"; {len(dets)} detections of its own made no object" if dets else ""
+                mine = f"; {_n(len(dets), 'detection')} of its own made no object" if dets else ""
                 return WeedOutcome(
                     **base,
                     outcome="merged",
@@ -642,12 +653,12 @@ class _Context:
                     merged_into=other,
                     detail=how + (mine if not went else ""),
                 )
-            n_in = f", inside {len(inside)} detections of other plants" if inside else ""
+            n_in = f", inside {_n(len(inside), 'detection')} of other plants" if inside else ""
             return WeedOutcome(
                 **base,
                 outcome="no_track",
                 detections=len(dets),
-                detail=f"{len(dets)} detections{n_in}, none made an object (image border, "
+                detail=f"{_n(len(dets), 'detection')}{n_in}, none made an object (image border, "
                 "rejected)",
             )
         results = [self._object(o, p) for o in own]
