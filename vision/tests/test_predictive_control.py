@@ -333,7 +333,7 @@ def test_eq8_with_yaw_hits_a_constant_rate_turn(cfg, yaw_rate: float) -> None:
     is off by tens of mm."""
     v = Velocity(0.25, 0.004, yaw_rate)
     w = small(1, 0, -150.0, y=30.0)
-    pc = PredictiveController(cfg)
+    pc = PredictiveController(cfg, ControlSection(yaw_rate_horizon_ms=None))  # the exact turn
     [m] = pc.plan(w, v, now_ns=0)
     t_true, y_true = _turn_truth(w.x_mm, w.y_mm, v, m.x_mm)
     t_hit_ms = (m.t_fire_ns + 48 * MS) / MS

@@ -64,11 +64,12 @@ class ControlSection(_Strict):
         "than this nearer the weed",
     )
     yaw_rate_horizon_ms: float | None = Field(
-        default=None,
+        default=500.0,
         ge=0,
-        description="None: Eq. 8 holds the yaw rate over the whole prediction (exact for a "
-        "constant-rate turn); a number: the turn is extrapolated this long, then the heading is "
-        "held (steering that reverses within seconds, see docs/tracking.md)",
+        description="the turn is extrapolated this long at the tracker's yaw rate, then the "
+        "heading is held (steering reverses within seconds: on rough simulated passes 500 ms beat "
+        "both no yaw term and a rate held to the tool, see docs/tracking.md); None: Eq. 8 holds "
+        "the yaw rate over the whole prediction (exact for a constant-rate turn)",
     )
     crop_margin_mm: float = Field(
         default=10.0,
