@@ -302,6 +302,7 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
     from sim.actuators import OutputTransition
     from vision.sidecar import main as sidecar_main
     from vision.sidecar import make_detector
+    from vision.trace import PassTrace
 
     opts = replace(opts, clock="wall")
     out = Path(opts.out_dir)
@@ -358,9 +359,12 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
             )
             world = World(cfg, scenario)  # the field and the motion: what the trace is scored on
             source: Any = world if frames is None else frames.starting_at(scenario.t0_ns)
+            trace = PassTrace()  # the loss budget's view of the pipeline (it changes nothing)
+            source = trace.watch(source)  # camera 1's truth recorded on the way
             counters = sidecar_main(
                 cfg, source, opts.scale, detector, _zenoh_config(zenoh_ep),
                 detection="threaded", clock="monotonic", wait_subscriber_s=5.0, realtime=True,
+                observer=trace,
             )  # fmt: skip
             tail = tail_s(cfg, opts)
             log.info("pass done; waiting %.1f s for the last targets to reach the tools", tail)
@@ -375,7 +379,7 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
         OutputTransition(int(r["t_mono_ns"]), str(r["name"]), bool(r["value"]))
         for r in (json.loads(line) for line in trace_path.read_text().splitlines() if line)
     ]
-    return finish_pass(cfg, opts, world, transitions, counters, fates, final_status)
+    return finish_pass(cfg, opts, world, transitions, counters, fates, final_status, trace)
 
 
 def finish_pass(

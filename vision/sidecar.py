@@ -334,8 +334,12 @@ def main(
     clock: str = "frame",
     wait_subscriber_s: float = 0.0,
     realtime: bool = False,
+    observer: Any = None,
 ) -> dict[str, Any]:
     """Run the sidecar over ``source`` and publish on Zenoh; returns the counters.
+
+    ``observer``: the :class:`Sidecar` observer (see its parameters); one with a ``bind``
+    method (``vision.trace.PassTrace``) is bound to the running sidecar.
 
     ``realtime``: hold each frame until the PC monotonic clock reaches its exposure stamp (a
     simulated pass stamped from ``time.monotonic_ns()`` then runs at the speed of the machine it
@@ -368,7 +372,9 @@ def main(
             pub.put(encode(m))
 
         with Sidecar(unit_config, detector, publish, camera_scale=scale, detection=detection,
-                     clock=clock) as car:  # fmt: skip
+                     clock=clock, observer=observer) as car:  # fmt: skip
+            if callable(getattr(observer, "bind", None)):
+                observer.bind(car)
             late_frames, worst_lag_ms = 0, 0.0
             for k, f in enumerate(source.frames()):
                 if realtime:
