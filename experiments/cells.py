@@ -178,7 +178,11 @@ def table6_cells(seed: int = 301, detector: str = "truth", quick: bool = False) 
     for stage in STAGES:
         for v in (0.1, 0.2):
             base = PassSpec(
-                seed=seed, distance_m=_dist(10.5, quick), speed_mps=v, stage=stage, detector=detector
+                seed=seed,
+                distance_m=_dist(10.5, quick),
+                speed_mps=v,
+                stage=stage,
+                detector=detector,
             )
             out.append(
                 Cell(

@@ -10,6 +10,7 @@ gets another pass (the next seed) while it holds fewer than ``min_weeds`` weeds 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import multiprocessing
@@ -107,9 +108,20 @@ def run_pass(spec: PassSpec, config_path: str | None, out_dir: Path) -> dict[str
 
 
 def _worker(spec: PassSpec, config_path: str | None, out_root: str) -> dict[str, Any]:
-    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
     out = Path(out_root) / "runs" / spec.key()
-    res = run_pass(spec, config_path, out)
+    out.mkdir(parents=True, exist_ok=True)
+    # the pass's own report and log go to its folder, not into the sweep's terminal
+    with open(out / "pass.log", "w", encoding="utf-8") as log_file:
+        handler = logging.StreamHandler(log_file)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+        root = logging.getLogger()
+        root.addHandler(handler)
+        root.setLevel(logging.INFO)
+        try:
+            with contextlib.redirect_stdout(log_file):
+                res = run_pass(spec, config_path, out)
+        finally:
+            root.removeHandler(handler)
     path = Path(out_root) / "passes" / f"{spec.key()}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(res, indent=1, sort_keys=True)
