@@ -281,6 +281,9 @@ class Report:
             f"seed {m.get('seed')}, terrain {m.get('terrain')}, mean speed {m.get('mean_speed_mps', float('nan')):.2f} m/s, "
             f"tolerance {self.tolerance_mm:g} mm",
             "",
+            f"Frames: {m.get('frame_rate_hz', float('nan')):g} frames/s per camera, camera 1 at "
+            f"{'x'.join(str(v) for v in m.get('resolution_px', ()))} px.",
+            "",
             "## Treatment rates (shape of paper Table 5)",
             "",
             "| tool | treated/total | rate |",
@@ -609,6 +612,9 @@ def score(
         "duration_s": world.end_s,
         "centre": centre,
         "x_range_mm": [x_enter, x_end],
+        # what the cameras delivered: frames/s of camera 1 and its image size at the pass's scale
+        "frame_rate_hz": round(1.0 / world.period_s(cam1.id), 3),
+        "resolution_px": [round(cam1.width_px * sc.scale), round(cam1.height_px * sc.scale)],
     }
     log.info("scored %d plants against %d shots", len(plants), len(shots))
     report = Report(

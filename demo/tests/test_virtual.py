@@ -76,8 +76,10 @@ def test_same_seed_same_report_byte_for_byte(passes) -> None:
 def test_targets_go_through_the_gateway_and_the_st_program_and_weeds_get_treated(passes) -> None:
     s = passes["summary"]
     table = s["report"]
-    treated = sum(int(t["treated"]) for t in table.values())
-    assert treated > 0, table
+    # both tools treat weeds, and no crop anywhere in the pass is hit
+    assert int(table["stamping"]["treated"]) > 0 and int(table["spraying"]["treated"]) > 0, table
+    assert s["crop_damage"]["damaged"] == 0 and s["crop_damage"]["total"] > 0, s["crop_damage"]
+    assert s["shot_outcomes"].get("hit_crop", 0) == 0, s["shot_outcomes"]
     assert s["coil_transitions"] > 0  # the PLC switched valves
     fired = sum(c["fired"] for c in s["plc_counters"].values())
     assert fired > 0, s["plc_counters"]
