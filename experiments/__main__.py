@@ -66,11 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         speeds = tuple(args.speeds) if args.speeds else C.TABLE5_SPEEDS_MPS
         cells += C.table5_cells(speeds=speeds, quick=q)
     if "leaves" in which:
-        cells += [
-            c
-            for c in C.leaf_cells(quick=q)
-            if not args.speeds or c.params["speed_mps"] in args.speeds
-        ]
+        speeds = tuple(args.speeds) if args.speeds else C.LEAF_SPEEDS_MPS
+        cells += C.leaf_cells(speeds=speeds, quick=q)
     if "table6" in which:
         cells += C.table6_cells(quick=q)
     if "learned" in which:

@@ -114,6 +114,30 @@ def _dist(distance_m: float, quick: bool) -> float:
     return min(distance_m, 2.5) if quick else distance_m
 
 
+def _tool_grid(
+    experiment: str,
+    prefix: str,
+    seed: int,
+    speeds: tuple[float, ...],
+    terrains: tuple[str, ...],
+    quick: bool,
+    **spec_fields: Any,
+) -> list[Cell]:
+    """Each tool alone, on every terrain, at every speed (the shape of the paper's Table 5)."""
+    out = []
+    for tool in ("stamping", "spraying"):
+        for terrain in terrains:
+            for v in speeds:
+                base = PassSpec(
+                    seed=seed, distance_m=_dist(10.5, quick), speed_mps=v, terrain=terrain,
+                    tool=tool, **spec_fields,  # type: ignore[arg-type]
+                )  # fmt: skip
+                params = {"tool": tool, "terrain": terrain, "speed_mps": v}
+                label = f"{prefix}{tool} {terrain} {v:g} m/s"
+                out.append(Cell(experiment, label, base, 10 if quick else 100, params=params))
+    return out
+
+
 def table5_cells(
     seed: int = 101,
     speeds: tuple[float, ...] = TABLE5_SPEEDS_MPS,
@@ -122,54 +146,15 @@ def table5_cells(
 ) -> list[Cell]:
     """Table 5 on the project's field (4-leaf crops and weeds, truth detector): each tool alone,
     flat and rough, every speed."""
-    out = []
-    for tool in ("stamping", "spraying"):
-        for terrain in terrains:
-            for v in speeds:
-                base = PassSpec(
-                    seed=seed,
-                    distance_m=_dist(10.5, quick),
-                    speed_mps=v,
-                    terrain=terrain,
-                    tool=tool,  # type: ignore[arg-type]
-                )
-                out.append(
-                    Cell(
-                        "table5",
-                        f"{tool} {terrain} {v:g} m/s",
-                        base,
-                        min_weeds=10 if quick else 100,
-                        params={"tool": tool, "terrain": terrain, "speed_mps": v},
-                    )
-                )
-    return out
+    return _tool_grid("table5", "", seed, speeds, terrains, quick)
 
 
-def leaf_cells(seed: int = 201, quick: bool = False) -> list[Cell]:
+def leaf_cells(
+    seed: int = 201, speeds: tuple[float, ...] = LEAF_SPEEDS_MPS, quick: bool = False
+) -> list[Cell]:
     """The paper's own set-up: single leaves of about 10 mm radius on the soil, no crops."""
-    out = []
-    for tool in ("stamping", "spraying"):
-        for terrain in TERRAINS:
-            for v in LEAF_SPEEDS_MPS:
-                base = PassSpec(
-                    seed=seed,
-                    distance_m=_dist(10.5, quick),
-                    speed_mps=v,
-                    terrain=terrain,
-                    tool=tool,
-                    weed_shapes=("leaf",),
-                    crop_missing_prob=1.0,  # type: ignore[arg-type]
-                )
-                out.append(
-                    Cell(
-                        "leaves",
-                        f"leaves {tool} {terrain} {v:g} m/s",
-                        base,
-                        min_weeds=10 if quick else 100,
-                        params={"tool": tool, "terrain": terrain, "speed_mps": v},
-                    )
-                )
-    return out
+    return _tool_grid("leaves", "leaves ", seed, speeds, TERRAINS, quick,
+                      weed_shapes=("leaf",), crop_missing_prob=1.0)  # fmt: skip
 
 
 def table6_cells(seed: int = 301, detector: str = "truth", quick: bool = False) -> list[Cell]:
