@@ -13,14 +13,19 @@ Tasks (one asyncio loop; Zenoh callbacks hand their payloads over thread-safely)
 - clocksync: exchanges (see clocksync/), a clock step triggers a session check;
 - commands: the queryable ``weeder/<unit>/cmd/**``.
 
-Every valid target gets at least one :class:`FateMessage`; an invalid message is counted and
-logged (it has no trustworthy id to report on).
+Every valid target gets at least one :class:`FateMessage`; an invalid message is counted
+(``rejected``), logged with the reason and answered with fate ``invalid`` when an id can be read
+from it. No input ends the gateway: an exception in the handling of one message or command (a bug)
+is logged with its traceback and counted (``handler_errors``), and the next one is handled; an
+exception in one of the loops above still ends :meth:`Gateway.run` (a supervisor restarts the
+process, see docs/gateway.md).
 """
 
 from __future__ import annotations
 
 import asyncio
 import collections
+import concurrent.futures
 import contextlib
 import json
 import logging
@@ -55,6 +60,11 @@ STATUS_READ = tuple(
     n for n in PLC_WRITES if n not in ("ClockEchoUs", "PlcClockUs", "ClockEchoReply")
 )
 """What the status loop reads (the clock registers are clocksync's business)."""
+
+LINT_MIN, LINT_MAX = -(2**63), 2**63 - 1
+"""A record's fire time is a LINT of microseconds on the PLC clock."""
+DETAIL_MAX = 300
+"""Longest reason the gateway puts into a fate's ``detail`` from an exception or a validation."""
 
 FC23_MAX_WRITE_WORDS = 121
 """Modbus limit of the write half of FC23 (read/write multiple registers): 11 records."""
@@ -136,6 +146,7 @@ class Counters:
     link_errors: int = 0
     outcomes: int = 0  # entries read from the PLC's outcome ring
     outcomes_lost: int = 0  # outcomes overwritten in the ring before a read saw them
+    handler_errors: int = 0  # exceptions caught in a message or command handler (bugs)
     fates: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, int]:
@@ -455,16 +466,24 @@ class Gateway:
 
     # ------------------------------------------------------------------ Zenoh input
     def _on_payload(self, payload: bytes) -> None:
+        """One payload of the targets key (on the loop). Never raises: an invalid message is
+        rejected (counted, logged, fate ``invalid`` when it has a readable id); an exception
+        while handling a valid one is a bug, logged with its traceback and counted."""
         self.counters.received += 1
+        try:
+            self._take_payload(payload)
+        except Exception:
+            self.counters.handler_errors += 1
+            logger.exception("target message of %d bytes not handled", len(payload))
+
+    def _take_payload(self, payload: bytes) -> None:
         try:
             msg = m.decode_target(payload)
         except m.MessageError as exc:
-            self.counters.rejected += 1
-            logger.warning("rejected target message: %s", exc)
+            self._reject(payload, str(exc))
             return
         if msg.unit != self.unit:
-            self.counters.rejected += 1
-            logger.warning("rejected target %d: unit %r is not %r", msg.id, msg.unit, self.unit)
+            self._reject(payload, f"unit {msg.unit!r} is not {self.unit!r}")
             return
         if msg.lane >= self.config.gateway.lanes:
             self.counters.rejected += 1
@@ -474,6 +493,34 @@ class Gateway:
             self._fate(Tracked(msg, now_ns()), m.Fate.INVALID, detail="lane out of range")
             return
         self.accept(msg)
+
+    def _reject(self, payload: bytes, reason: str) -> None:
+        """Count and log a message that failed validation; fate ``invalid`` (final) for its id
+        when one can be read (``seq`` -1 when the seq cannot). Nothing of it is kept."""
+        self.counters.rejected += 1
+        ident = m.readable_id(payload)
+        logger.warning(
+            "rejected target message%s: %s",
+            f" (id {ident[0]}, seq {ident[1]})" if ident else "",
+            _clip(reason),
+        )
+        if ident is None:
+            return
+        tid, seq = ident
+        now = now_ns()
+        fm = m.FateMessage(
+            unit=self.unit,
+            id=tid,
+            seq=seq,
+            fate=m.Fate.INVALID,
+            final=True,
+            t_ns=now,
+            detail=_clip(f"rejected by the gateway: {reason}"),
+        )
+        self.counters.fates[fm.fate.value] = self.counters.fates.get(fm.fate.value, 0) + 1
+        self._pub_fates.put(m.encode(fm))
+        if self.on_fate is not None:
+            self.on_fate(fm)
 
     def accept(self, msg: m.TargetMessage) -> None:
         """Take one validated target message (also the entry point for in-process publishers)."""
@@ -626,7 +673,18 @@ class Gateway:
                     else:
                         self._finish(t, m.Fate.EXPIRED, detail="fire time passed before sending")
                     continue
-            fire_us = est.to_plc_us(msg.t_fire_ns) if op != OP_CANCEL else t.plc_fire_us
+            if op == OP_CANCEL:
+                fire_us = t.plc_fire_us
+            else:
+                conv = self._plc_fire_us(est, msg)
+                if conv is None:
+                    if t.in_plc:  # the PLC keeps the previous version
+                        self._fate(t, m.Fate.INVALID, True, detail="fire time not convertible")
+                        t.done = True
+                    else:
+                        self._finish(t, m.Fate.INVALID, detail="fire time not convertible")
+                    continue
+                fire_us = conv
             rec = [
                 op,
                 t.plc_list if op == OP_CANCEL else m.LIST_INDEX[msg.list],
@@ -639,6 +697,28 @@ class Gateway:
             batch.append(BatchEntry(t, msg, t.t_rx_ns, fire_us, rec, self.epoch))
         self.queue.extendleft(reversed(skipped))
         return batch
+
+    def _plc_fire_us(self, est: ClockEstimate, msg: m.TargetMessage) -> int | None:
+        """``msg``'s fire time on the PLC clock, or None (counted, logged) when it cannot be
+        converted into a LINT of microseconds: one target is refused, the batch goes on."""
+        try:
+            fire_us = est.to_plc_us(msg.t_fire_ns)
+            if LINT_MIN <= fire_us <= LINT_MAX:
+                return fire_us
+            why = f"PLC time {fire_us} us outside a LINT"
+        except (ArithmeticError, ValueError) as exc:  # OverflowError; NaN of a broken estimate
+            why = f"{type(exc).__name__}: {exc}"
+        self.counters.rejected += 1
+        logger.error(
+            "target %d: fire time %d ns not convertible to the PLC clock (%s; offset %r us, "
+            "drift %r ppm)",
+            msg.id,
+            msg.t_fire_ns,
+            why,
+            est.offset_us,
+            est.drift_ppm,
+        )
+        return None
 
     # The mailbox pipeline. A batch is *written* (its write answered) and stays ``_pending``
     # until a read of MbxResult shows its sequence number. With FC23 the next batch's write
@@ -1149,16 +1229,32 @@ class Gateway:
         """Zenoh thread: run the command on the gateway's loop and reply (2 s at most)."""
         key = str(query.key_expr)
         name = key.rsplit("/", 1)[-1]
-        payload = query.payload.to_bytes() if query.payload is not None else b""
         loop = self._loop
+        fut: concurrent.futures.Future[dict[str, Any]] | None = None
         try:
-            if loop is None:
-                raise LinkError("gateway not running")
-            fut = asyncio.run_coroutine_threadsafe(self.command(name, payload), loop)
-            reply = fut.result(timeout=2.0)
+            try:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                if loop is None:
+                    raise LinkError("gateway not running")
+                fut = asyncio.run_coroutine_threadsafe(self.command(name, payload), loop)
+                reply = fut.result(timeout=2.0)
+            except (ValueError, LinkError, TimeoutError) as exc:
+                logger.warning("command %s failed: %s", key, _clip(str(exc)))
+                reply = {"ok": False, "error": _clip(str(exc)) or type(exc).__name__}
+            except Exception as exc:  # a bug: logged, counted, answered; the gateway goes on
+                self.counters.handler_errors += 1
+                logger.exception("command %s: unexpected error", key)
+                reply = {"ok": False, "error": _clip(f"internal error: {type(exc).__name__}")}
+            if fut is not None and not fut.done():
+                fut.cancel()  # timed out: do not let it act later
             query.reply(key, json.dumps(reply).encode())
-        except (ValueError, LinkError, TimeoutError) as exc:
-            logger.warning("command %s failed: %s", key, exc)
-            query.reply(key, json.dumps({"ok": False, "error": str(exc)}).encode())
+        except Exception:  # the reply itself failed (query gone): nothing left to answer
+            self.counters.handler_errors += 1
+            logger.exception("command %s: no reply sent", key)
         finally:
             query.drop()  # finalise now: the querier gets its answer without waiting for a timeout
+
+
+def _clip(text: str, limit: int = DETAIL_MAX) -> str:
+    """``text`` cut to ``limit`` characters (a reason in a log line, a fate or a reply)."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import logging
 from enum import StrEnum
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -27,6 +27,32 @@ SCHEMA_VERSION = 1
 """Version of every message below; a receiver rejects any other."""
 
 UDINT_MAX = 2**32 - 1
+"""Largest target id: the PLC's record holds it in a UDINT (2 registers)."""
+INT64_MAX = 2**63 - 1
+"""Largest time in ns, ``seq`` and counter: every integer of a message fits a signed 64-bit
+integer (the PLC's LINT, any JSON reader's int64)."""
+INT64_MIN = -(2**63)
+INT_MAX = 2**15 - 1
+"""The PLC reads a record's duration word as an INT."""
+DINT_MAX = 2**31 - 1
+WORD_MAX = 2**16 - 1
+POSITION_MM_MAX = 100_000.0
+"""|x_mm|, |y_mm| of a target: 100 m around the vehicle (the machine is a few metres long)."""
+AREA_MM2_MAX = 1e8
+"""``size_mm2`` of a target: at most 100 m^2."""
+TEXT_MAX = 1000
+"""Longest free text of a message (``detail``, ``reason``)."""
+NAME_MAX = 64
+"""Longest unit name or dictionary key of a message."""
+PAYLOAD_MAX_BYTES = 65536
+"""Longest payload :func:`decode` parses; a target message is about 300 bytes."""
+
+Int64 = Annotated[int, Field(ge=INT64_MIN, le=INT64_MAX)]
+Count = Annotated[int, Field(ge=0, le=INT64_MAX)]
+Name = Annotated[str, Field(max_length=NAME_MAX)]
+
+_MESSAGE = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+"""Every message model: unknown keys refused, NaN and Infinity refused for every float."""
 
 
 class MessageError(ValueError):
@@ -105,21 +131,34 @@ class TargetMessage(BaseModel):
     an older one arriving late is ignored (fate ``stale``).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    model_config = ConfigDict(**_MESSAGE, strict=True)
 
     v: Literal[1] = Field(default=SCHEMA_VERSION, description="schema version")
     id: int = Field(ge=1, le=UDINT_MAX, description="target id, unique per unit, never reused")
-    unit: str = Field(min_length=1, max_length=64, description="unit name (must be the gateway's)")
+    unit: str = Field(
+        min_length=1, max_length=NAME_MAX, description="unit name (must be the gateway's)"
+    )
     list: TargetList = Field(description="PLC target list: the tool")
     lane: int = Field(ge=0, le=255, description="lane 0..lanes-1 (the gateway checks `lanes`)")
-    t_fire_ns: int = Field(ge=0, description="fire time, PC monotonic clock, ns")
-    duration_ms: int = Field(ge=0, le=65535, description="spray time; ignored by cylinders")
+    t_fire_ns: int = Field(ge=0, le=INT64_MAX, description="fire time, PC monotonic clock, ns")
+    duration_ms: int = Field(
+        ge=0, le=INT_MAX, description="spray time (the PLC: 1..SprayMaxMs); ignored by cylinders"
+    )
     action: Action = Field(description="add, update (new time/lane of a known id) or cancel")
-    x_mm: float = Field(default=0.0, description="position, vehicle frame, at prediction time")
-    y_mm: float = Field(default=0.0, description="position, vehicle frame")
-    size_mm2: float = Field(default=0.0, ge=0, description="plant area")
+    x_mm: float = Field(
+        default=0.0,
+        ge=-POSITION_MM_MAX,
+        le=POSITION_MM_MAX,
+        description="position, vehicle frame, at prediction time",
+    )
+    y_mm: float = Field(
+        default=0.0, ge=-POSITION_MM_MAX, le=POSITION_MM_MAX, description="position, vehicle frame"
+    )
+    size_mm2: float = Field(default=0.0, ge=0, le=AREA_MM2_MAX, description="plant area")
     p_weed: float = Field(default=1.0, ge=0, le=1, description="class probability of 'weed'")
-    seq: int = Field(ge=0, description="publisher's message sequence; highest wins per id")
+    seq: int = Field(
+        ge=0, le=INT64_MAX, description="publisher's message sequence; highest wins per id"
+    )
 
 
 class FateMessage(BaseModel):
@@ -127,12 +166,17 @@ class FateMessage(BaseModel):
     its E_TargetResult for an answer to a mailbox record, its E_TargetOutcome for ``fired``,
     ``missed`` and ``cleared`` read from the PLC's outcome ring."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = _MESSAGE
 
     v: Literal[1] = Field(default=SCHEMA_VERSION, description="schema version")
-    unit: str
-    id: int = Field(description="target id")
-    seq: int = Field(description="seq of the message this fate answers")
+    unit: Name
+    id: int = Field(ge=1, le=UDINT_MAX, description="target id")
+    seq: int = Field(
+        ge=-1,
+        le=INT64_MAX,
+        description="seq of the message this fate answers; -1: a message rejected as invalid "
+        "whose seq was not readable",
+    )
     fate: Fate
     final: bool = Field(
         description="the answer to this message; no other follows unless the target changes or "
@@ -141,54 +185,60 @@ class FateMessage(BaseModel):
     )
     plc_code: int = Field(
         default=0,
+        ge=0,
+        le=WORD_MAX,
         description="PLC E_TargetResult code (answer to a record) or E_TargetOutcome code (fired "
         "1, missed 2, cleared 3, from its outcome ring); 0 when the gateway decided",
     )
-    t_ns: int = Field(
+    t_ns: Int64 = Field(
         description="PC monotonic clock when the fate was known; for a fate from the PLC's "
         "outcome ring: when it happened on the PLC (its clock converted by clocksync)"
     )
-    latency_us: int = Field(default=0, description="from receipt by the gateway to this fate")
-    detail: str = Field(default="", description="human-readable reason")
+    latency_us: Count = Field(default=0, description="from receipt by the gateway to this fate")
+    detail: str = Field(default="", max_length=TEXT_MAX, description="human-readable reason")
 
 
 class ClockState(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = _MESSAGE
 
     valid: bool
     offset_us: float
     drift_ppm: float
     uncertainty_us: float
-    samples: int
-    steps: int
-    reason: str = ""
+    samples: Count
+    steps: Count
+    reason: str = Field(default="", max_length=TEXT_MAX)
 
 
 class StatusMessage(BaseModel):
     """Periodic status of one unit: PLC status words and counters plus the gateway's counters."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = _MESSAGE
 
     v: Literal[1] = SCHEMA_VERSION
-    unit: str
-    t_ns: int
+    unit: Name
+    t_ns: Int64
     connected: bool
-    plc_restarts: int
-    session: int
-    status_word: int = 0
-    flags: dict[str, bool] = {}
-    mode: int = 0
-    fault_code: int = 0
-    scan_time_us: int = 0
-    pending_count: list[int] = []
-    list_counters: dict[str, dict[str, int]] = {}
+    plc_restarts: Count
+    session: int = Field(ge=0, le=WORD_MAX)
+    status_word: int = Field(default=0, ge=0, le=WORD_MAX)
+    flags: dict[Name, bool] = Field(default={}, max_length=64)
+    mode: int = Field(default=0, ge=0, le=WORD_MAX)
+    fault_code: int = Field(default=0, ge=0, le=WORD_MAX)
+    scan_time_us: Int64 = 0
+    pending_count: list[Int64] = Field(default=[], max_length=64)
+    list_counters: dict[Name, dict[Name, Int64]] = Field(default={}, max_length=64)
     clock: ClockState | None = None
-    gateway_counters: dict[str, int] = {}
-    shot_count: list[int] = Field(
-        default=[], description="PLC ShotCount: cylinders 0..17 (front, rear), nozzles 18..26"
+    gateway_counters: dict[Name, Int64] = Field(default={}, max_length=256)
+    shot_count: list[Int64] = Field(
+        default=[],
+        max_length=256,
+        description="PLC ShotCount: cylinders 0..17 (front, rear), nozzles 18..26",
     )
     outputs: list[bool] = Field(
-        default=[], description="valve coils now, same order as shot_count (empty: not read)"
+        default=[],
+        max_length=256,
+        description="valve coils now, same order as shot_count (empty: not read)",
     )
 
 
@@ -209,26 +259,32 @@ LIST_COUNTER_NAMES = ("accepted", "updated", "cancelled", "fired", "missed", "la
 """The 7 counters per list in the PLC's ListCounters."""
 
 
+_COMMAND = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+"""Command payloads: unknown keys refused, no bool for a number, no NaN or Infinity."""
+
+
 class ManualCommand(BaseModel):
     """Payload of ``cmd/manual``: a manual valve check the PLC executes and guards."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = _COMMAND
 
     kind: Literal["pulse_cylinder", "pulse_nozzle", "run_rank"]
     index: int = Field(ge=0, le=255)
-    pulse_ms: int = Field(ge=1, le=65535)
+    pulse_ms: int = Field(ge=1, le=WORD_MAX)
 
 
 class ModeCommand(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = _COMMAND
 
     mode: Literal["auto", "manual"]
 
 
 class LeadTimesCommand(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = _COMMAND
 
-    lead_time_us: list[int] = Field(min_length=3, max_length=3)
+    lead_time_us: list[Annotated[int, Field(ge=0, le=DINT_MAX)]] = Field(
+        min_length=3, max_length=3, description="per list, us (a DINT; the PLC clamps it)"
+    )
 
 
 COMMANDS: dict[str, type[BaseModel] | None] = {
@@ -251,11 +307,36 @@ def _describe(exc: ValidationError) -> str:
 
 
 def decode(model: type[BaseModel], payload: bytes | str) -> Any:
-    """Decode and validate one JSON message; raises :class:`MessageError` naming the bad key."""
+    """Decode and validate one JSON message; raises :class:`MessageError` naming the bad key
+    (also for a payload longer than :data:`PAYLOAD_MAX_BYTES`)."""
+    if len(payload) > PAYLOAD_MAX_BYTES:
+        raise MessageError(
+            f"invalid {model.__name__}: {len(payload)} bytes, more than {PAYLOAD_MAX_BYTES}"
+        )
     try:
         return model.model_validate_json(payload)
     except ValidationError as exc:
         raise MessageError(f"invalid {model.__name__}: {_describe(exc)}") from None
+    except (ValueError, RecursionError) as exc:  # never expected from pydantic-core: still one
+        raise MessageError(f"invalid {model.__name__}: {exc}") from None
+
+
+def readable_id(payload: bytes | str) -> tuple[int, int] | None:
+    """``(id, seq)`` of a message that failed validation, when its ``id`` can be read (an
+    integer 1..UDINT_MAX of a JSON object); ``seq`` is -1 unless it is an integer in range.
+    Best effort, never raises: the gateway answers such a message with fate ``invalid``."""
+    if len(payload) > PAYLOAD_MAX_BYTES:
+        return None
+    try:
+        obj = json.loads(payload)
+    except (ValueError, RecursionError):
+        return None
+    if not isinstance(obj, dict):
+        return None
+    tid, seq = obj.get("id"), obj.get("seq")
+    if type(tid) is not int or not 1 <= tid <= UDINT_MAX:
+        return None
+    return tid, seq if type(seq) is int and 0 <= seq <= INT64_MAX else -1
 
 
 def decode_target(payload: bytes | str) -> TargetMessage:
@@ -278,12 +359,19 @@ def _type_text(prop: dict[str, Any], defs: dict[str, Any]) -> str:
         return " or ".join(_type_text(p, defs) for p in prop["anyOf"])
     t = prop.get("type", "any")
     if t == "array" and "items" in prop:
-        return f"list of {_type_text(prop['items'], defs)}"
-    rng = []
+        n = f"{prop.get('minItems', 0)}..{prop['maxItems']} " if "maxItems" in prop else ""
+        return f"list of {n}{_type_text(prop['items'], defs)}"
+    rng = ["finite"] if t == "number" else []
     if "minimum" in prop:
         rng.append(f">= {prop['minimum']}")
     if "maximum" in prop:
         rng.append(f"<= {prop['maximum']}")
+    if "minLength" in prop:
+        rng.append(f">= {prop['minLength']} chars")
+    if "maxLength" in prop:
+        rng.append(f"<= {prop['maxLength']} chars")
+    if "maxProperties" in prop:
+        rng.append(f"<= {prop['maxProperties']} keys")
     return t + (f" ({', '.join(rng)})" if rng else "")
 
 
