@@ -30,34 +30,79 @@ from vision.detection import Detection, FrameDetections
 logger = logging.getLogger(__name__)
 
 
+#: Least visible area (mm² on the ground) of a plant the truth detector reports: what the
+#: learned detector's evaluation counts for recall (``min_visible_mm2`` of
+#: ``vision.training``), so that "every plant a perfect detector finds" means the same there.
+TRUTH_MIN_VISIBLE_MM2 = 20.0
+
+
 class TruthDetector:
-    """A detector that reads the simulator's ground truth (for tests and measurements only; a
-    real camera has no truth). ``label_flip`` is the chance of the wrong label.
+    """A perfect detector: it reads the simulator's ground truth of each frame (for tests and
+    measurements only; a real camera has no truth), so that a pass with it measures the rest of
+    the pipeline (tracker, Bayes filter, control, PLC, tools) and not the detector.
+
+    It reports every plant a camera sees enough of, as a camera sees it: the *visible part* of
+    the plant in this frame (the frame's label image: the pixels where no other plant's leaves
+    lie over it and inside the image), with that part's centroid, box and area, and the plant's
+    true class. A weed half under a crop leaf, or cut by the image's side edge, is reported from
+    what shows; a plant is left out only when less than ``min_area_mm2`` of it shows (nothing of
+    a hidden plant is ever reported). It does not split or merge plants (each truth plant is one
+    detection, even when its leaves touch a neighbour's) and it does not report where a hidden
+    stem is. ``label_flip`` is the chance of the wrong label.
 
     Parameters
     ----------
     label_flip : float
         Probability of swapping crop and weed. Defaults to 0.
     min_visible : float
-        Plants less visible than this (image border, occlusion) are not reported. Defaults to 0.6.
+        Plants whose visible fraction (visible area over the whole plant's) is below this are not
+        reported. Defaults to 0: the visible area decides (``min_area_mm2``).
     seed : int
         Seed of the label flips. Defaults to 0.
+    min_area_mm2 : float
+        Plants with less than this visible on the ground (mm²) are not reported. Defaults to
+        :data:`TRUTH_MIN_VISIBLE_MM2` (20 mm²).
     """
 
-    def __init__(self, label_flip: float = 0.0, min_visible: float = 0.6, seed: int = 0) -> None:
+    def __init__(
+        self,
+        label_flip: float = 0.0,
+        min_visible: float = 0.0,
+        seed: int = 0,
+        min_area_mm2: float = TRUTH_MIN_VISIBLE_MM2,
+    ) -> None:
         if not 0.0 <= label_flip <= 1.0:
             raise ValueError(f"label_flip = {label_flip!r}: expected a probability")
+        if not 0.0 <= min_visible <= 1.0:
+            raise ValueError(f"min_visible = {min_visible!r}: expected a fraction in [0, 1]")
+        if not min_area_mm2 > 0.0:
+            raise ValueError(f"min_area_mm2 = {min_area_mm2!r}: expected > 0 (a hidden plant is "
+                             "never seen)")  # fmt: skip
         self.label_flip = label_flip
         self.min_visible = min_visible
+        self.min_area_mm2 = min_area_mm2
         self.rng = np.random.default_rng(seed)
 
     def detect_frame(self, frame: Any) -> FrameDetections:
+        """The detections of one simulated frame (``frame.truth`` must be set).
+
+        Parameters
+        ----------
+        frame : cameras.Frame
+            A frame of ``sim.World`` with its truth.
+
+        Returns
+        -------
+        FrameDetections
+            One detection per plant seen enough (see the class), in the truth's order.
+        """
         truth = getattr(frame, "truth", None)
         if truth is None:
             raise ValueError(f"frame {frame.frame_id} has no ground truth: not a simulated frame")
         dets = []
         for p in truth.plants:
-            if p.visible < self.min_visible:
+            visible_mm2 = float(p.area_mm2 * p.visible)
+            if p.area_px <= 0 or p.visible < self.min_visible or visible_mm2 < self.min_area_mm2:
                 continue
             label = p.cls
             if self.label_flip and self.rng.random() < self.label_flip:
@@ -73,7 +118,7 @@ class TruthDetector:
                     t_exposure_ns=int(frame.t_exposure_ns),
                     frame_id=int(frame.frame_id),
                     camera_id=int(frame.camera_id),
-                    area_mm2=float(p.area_mm2 * p.visible),
+                    area_mm2=visible_mm2,
                 )
             )
         h, w = frame.image.shape[:2]
