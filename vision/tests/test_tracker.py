@@ -217,3 +217,46 @@ def test_a_box_cut_by_a_side_edge_creates_an_object_one_cut_by_the_top_does_not(
     assert ids[0] is None and run.tracker.counters.border_skipped == 1
     assert ids[1] is not None and ids[2] is not None and ids[1] != ids[2]
     assert run.tracker.counters.created == 2
+
+
+def test_a_plant_never_seen_whole_is_placed_between_its_own_edges(cfg, world) -> None:
+    """A plant longer than camera 1 shows in one delivered frame (large plants at speed: at
+    1 m/s a frame every 50 mm) is cut by the top edge while entering and by the bottom edge while
+    leaving, never whole: waiting for a full view left it untracked ("no track ... image border",
+    6 weeds of 111 on a 10.5 m pass at 1 m/s) and a crop so seen unprotected. Its rear edge is
+    its own while it enters, its front edge while it leaves: the object is placed midway, with
+    the labels of both views; a leaving view with no entering one still makes nothing."""
+    run = Run(cfg, world)
+    for _ in range(23):
+        run.frame()
+    tr = run.tracker
+    cam = tr.cameras[1]
+    h = cam.height_px
+    step_px = STEP_MM / cam.mm_per_px(800.0)
+
+    def det(k: int, box: tuple[int, int, int, int], label: str = "weed") -> FrameDetections:
+        u, v = box[0] + box[2] / 2, box[1] + box[3] / 2
+        d = Detection((u, v), box, 400, label, 0.9, run.t(k), k, 1, area_mm2=900.0)
+        return FrameDetections(1, k, run.t(k), (d,), (cam.width_px, h))
+
+    # a plant 250 px long at u = 60..100 (clear of camera-1 plants): rows -150..100 at frame 2
+    front0, rear0 = -150.0, 100.0
+    assert tr.add_detections(det(2, (60, 0, 40, int(rear0)))) == [None]  # entering
+    k = 22
+    front_k = round(front0 + step_px * (k - 2))
+    assert 0 < front_k and rear0 + step_px * (k - 2) > h  # cut by the bottom edge only
+    ids = tr.add_detections(det(k, (60, front_k, 40, h - front_k)))
+    assert ids[0] is not None and tr.counters.created_from_cut_views == 1
+    obj = tr.objects[ids[0]]
+    pose2, pose_k = tr.pose.pose_at(run.t(2)), tr.pose.pose_at(run.t(k))
+    from vision.tracker.motion import to_world
+
+    g_rear = cam.unproject(np.array([[80.0, rear0]]), 800.0)[0]
+    g_front = cam.unproject(np.array([[80.0, float(front_k)]]), 800.0)[0]
+    x_rear = to_world(pose2, float(g_rear[0]), float(g_rear[1]))[0]
+    x_front = to_world(pose_k, float(g_front[0]), float(g_front[1]))[0]
+    assert obj.x_w_mm == pytest.approx(0.5 * (x_rear + x_front), abs=0.5)
+    assert len(obj.belief.frame_ids) == 2  # the entering view's label counts too
+    # a leaving view without any entering view of its plant makes no object
+    ids = tr.add_detections(det(k, (200, front_k, 40, h - front_k)))
+    assert ids == [None] and tr.counters.created_from_cut_views == 1

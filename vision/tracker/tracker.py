@@ -112,6 +112,20 @@ class HandoverEvent:
     accepted: bool
 
 
+@dataclass(frozen=True)
+class _CutView:
+    """A detection cut by the top image edge (a plant entering camera 1) that made no object:
+    its rear edge (the box's bottom row) is the plant's own, kept to place the plant when it
+    leaves the image without having been seen whole."""
+
+    t_ns: int
+    frame_id: int
+    label: str
+    x_rear_w_mm: float  # world x of the rear edge (the box's bottom row)
+    y_w_mm: float  # world y of the visible part's centroid
+    half_width_mm: float
+
+
 @dataclass
 class TrackerEvents:
     """What changed in one :meth:`Tracker.update`."""
@@ -129,6 +143,7 @@ class TrackerCounters:
     created: int = 0
     rejected_detections: int = 0
     border_skipped: int = 0
+    created_from_cut_views: int = 0
     rejected_results: int = 0
     handovers: int = 0
     handover_failures: int = 0
@@ -228,6 +243,7 @@ class Tracker:
         self._next_id = 1
         self._delivered_t_ns = -1
         self.last_steps: dict[int, MotionStep] = {}
+        self._entering: list[_CutView] = []  # views cut by the top edge that made no object
 
     # ------------------------------------------------------------------ sensors
     def add_odometry(self, t_ns: int, distance_mm: float) -> None:
@@ -440,17 +456,34 @@ class Tracker:
             # Cut by the top or bottom edge (rows run along the driving direction): a full view
             # comes a few frames later. Cut by a side edge: the plant reaches out of the camera's
             # width and is never seen whole, so its visible part is what is tracked and treated.
-            at_border = by < m or by + bh > cam.height_px - m
+            cut_top, cut_bottom = by < m, by + bh > cam.height_px - m
+            at_border = cut_top or cut_bottom
             obj = self._nearest(xw, yw, max(length, width), area)
+            placed: tuple[float, float, list[_CutView]] | None = None
             if obj is None and at_border:
-                # a plant cut by the image edge: its centroid is not the plant's; wait for a
-                # full view before creating it
-                self.counters.border_skipped += 1
-                touched.append(None)
-                continue
+                if not cut_top:
+                    # leaving through the bottom edge, never seen whole (a plant longer than
+                    # camera 1 shows in one delivered frame): no full view will come. Its front
+                    # edge is its own here, its rear edge was when it entered.
+                    placed = self._place_cut(cam, frame, det, xw, yw, width)
+                    if placed is not None:
+                        obj = self._nearest(placed[0], placed[1], max(length, width), area)
+                        if obj is None:
+                            xw, yw = placed[0], placed[1]
+                            self.counters.created_from_cut_views += 1
+                        else:
+                            placed = None
+                if placed is None and obj is None:
+                    # a plant cut by the image edge: its centroid is not the plant's; wait for
+                    # a full view (entering), or nothing to place it by
+                    if cut_top and not cut_bottom:
+                        self._remember_entering(cam, frame, det, g, width)
+                    self.counters.border_skipped += 1
+                    touched.append(None)
+                    continue
             if obj is not None:
                 self.counters.merged += 1
-                if at_border:
+                if at_border and placed is None:
                     self.bayes.update(obj.belief, det.label, frame_id=result.frame_id)
                     obj.n_detections += 1
                     touched.append(obj.id)
@@ -470,6 +503,9 @@ class Tracker:
                         obj.template = Template(cam.id, frame.t_ns, patch, det.centroid_px)
             else:
                 belief = self.bayes.new_belief()
+                if placed is not None:  # the labels of its entering views count too
+                    for cv in placed[2]:
+                        self.bayes.update(belief, cv.label, frame_id=cv.frame_id)
                 self.bayes.update(belief, det.label, frame_id=result.frame_id)
                 size_px = (
                     max(det.box_px[2], det.box_px[3]) + 2 * self.config.template_margin_mm / mm_px
@@ -480,16 +516,77 @@ class Tracker:
                     self._next_id, xw, yw, area, length, width, belief,
                     self.detection_camera_id, frame.t_ns, template_px=tpx,
                 )  # fmt: skip
-                obj.obs.append(self._observation(cam, frame, g))
+                if placed is None:
+                    obj.obs.append(self._observation(cam, frame, g))
+                else:  # one sighting of the placed point (its height stays 0: one view)
+                    xv, yv = to_vehicle(frame.pose_mm, xw, yw)
+                    obj.obs.append(self._observation(cam, frame, np.array([xv, yv])))
                 self._next_id += 1
                 self.objects[obj.id] = obj
                 self.counters.created += 1
-                if frame.gray is not None:
+                if frame.gray is not None and placed is None:
                     patch = extract(frame.gray, det.centroid_px, tpx)
                     if patch is not None:
                         obj.template = Template(cam.id, frame.t_ns, patch, det.centroid_px)
+            if self._entering and placed is None:
+                self._consume_entering(obj)
             touched.append(obj.id)
         return touched
+
+    def _consume_entering(self, obj: TrackedObject) -> None:
+        """Forget the entering views of a plant that has an object (they are its own): they
+        must not place a later plant in the same track."""
+        half = max(self.config.merge_distance_mm, obj.width_mm / 2.0)
+        reach = max(self.config.merge_distance_mm, obj.length_mm)
+        self._entering = [
+            v for v in self._entering
+            if abs(v.y_w_mm - obj.y_w_mm) > half or abs(v.x_rear_w_mm - obj.x_w_mm) > reach
+        ]  # fmt: skip
+
+    def _remember_entering(
+        self, cam: GroundCamera, frame: BufferedFrame, det: Any, g: np.ndarray, width_mm: float
+    ) -> None:
+        """Keep an entering plant's rear edge (world), to place it if it is never seen whole."""
+        bx, by, bw, bh = det.box_px
+        rear = cam.unproject(np.array([[bx + bw / 2.0, by + bh]]), frame.height_mm)[0]
+        xr, _ = to_world(frame.pose_mm, float(rear[0]), float(rear[1]))
+        _, yc = to_world(frame.pose_mm, float(g[0]), float(g[1]))
+        self._entering.append(
+            _CutView(frame.t_ns, int(det.frame_id), det.label, xr, yc, width_mm / 2.0)
+        )
+        keep_ns = int(self.config.frame_buffer_s * 1e9)
+        self._entering = [v for v in self._entering if frame.t_ns - v.t_ns <= keep_ns]
+
+    def _place_cut(
+        self,
+        cam: GroundCamera,
+        frame: BufferedFrame,
+        det: Any,
+        xw: float,
+        yw: float,
+        width_mm: float,
+    ) -> tuple[float, float, list[_CutView]] | None:
+        """Where a plant seen only cut by the image edges is, or None without a view of it
+        entering: along x midway between its rear edge (from the views cut by the top edge as it
+        entered: the same plant where their lateral centroids agree within half its width) and
+        its front edge (the top of this view, cut by the bottom edge); across, the mean of the
+        visible parts' centroids (a cut across the driving direction hardly moves them
+        sideways). Returns ``(x_w_mm, y_w_mm, entering views)``."""
+        bx, by, bw, bh = det.box_px
+        front = cam.unproject(np.array([[bx + bw / 2.0, by]]), frame.height_mm)[0]
+        xf, _ = to_world(frame.pose_mm, float(front[0]), float(front[1]))
+        tol = max(self.config.merge_distance_mm, width_mm / 2.0)
+        views = [
+            v for v in self._entering
+            if abs(v.y_w_mm - yw) <= max(tol, v.half_width_mm) and v.x_rear_w_mm < xf
+        ]  # fmt: skip
+        if not views:
+            return None
+        for v in views:
+            self._entering.remove(v)
+        xr = float(np.mean([v.x_rear_w_mm for v in views]))
+        yc = float(np.mean([v.y_w_mm for v in views] + [yw]))
+        return 0.5 * (xf + xr), yc, views
 
     @staticmethod
     def _observation(
