@@ -31,27 +31,29 @@ def _frame(*plants: PlantTruth) -> SimpleNamespace:
 
 
 def test_a_weed_partly_under_a_crop_leaf_is_reported_from_its_visible_part() -> None:
-    # 40 % of a 200 mm^2 weed shows beside a crop leaf: 80 mm^2, plenty for a camera
-    weed = _plant(2, "weed", visible=0.4, area_mm2=200.0, centroid=(321.5, 412.25))
+    # 70 % of a 200 mm^2 weed shows beside a crop leaf: reported as the camera sees it
+    weed = _plant(2, "weed", visible=0.7, area_mm2=200.0, centroid=(321.5, 412.25))
     crop = _plant(3, "crop", visible=1.0, area_mm2=900.0, centroid=(360.0, 420.0))
     fd = TruthDetector().detect_frame(_frame(weed, crop))
     assert [d.label for d in fd.detections] == ["weed", "crop"]
     d = fd.detections[0]
     assert d.centroid_px == (321.5, 412.25)  # the visible part's centroid, not the stem
     assert d.box_px == (311, 404, 20, 16)
-    assert d.area_mm2 == pytest.approx(80.0)  # what shows, not the whole plant
+    assert d.area_mm2 == pytest.approx(140.0)  # what shows, not the whole plant
 
 
 def test_a_plant_with_too_little_showing_is_not_reported() -> None:
-    hidden = _plant(2, "weed", visible=0.05, area_mm2=200.0)  # 10 mm^2 show
+    half_hidden = _plant(4, "weed", visible=0.4, area_mm2=200.0)  # its centroid is not the weed's
+    assert TruthDetector().detect_frame(_frame(half_hidden)).detections == ()
+    # without the fraction floor, what shows decides: 80 mm^2 is seen, 10 mm^2 and 0 are not
+    hidden = _plant(2, "weed", visible=0.05, area_mm2=200.0)
     assert 200.0 * 0.05 < TRUTH_MIN_VISIBLE_MM2
     none = _plant(3, "weed", visible=0.0, area_mm2=200.0, area_px=0)
-    assert TruthDetector().detect_frame(_frame(hidden, none)).detections == ()
+    fd = TruthDetector(min_visible=0.0).detect_frame(_frame(half_hidden, hidden, none))
+    assert [d.area_mm2 for d in fd.detections] == [pytest.approx(80.0)]
 
 
-def test_a_visible_fraction_floor_can_still_be_asked_for() -> None:
-    weed = _plant(2, "weed", visible=0.4, area_mm2=200.0)
-    assert TruthDetector(min_visible=0.6).detect_frame(_frame(weed)).detections == ()
+def test_bad_floors_are_refused() -> None:
     with pytest.raises(ValueError, match="min_area_mm2"):
         TruthDetector(min_area_mm2=0.0)
     with pytest.raises(ValueError, match="min_visible"):

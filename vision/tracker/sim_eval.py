@@ -41,14 +41,21 @@ class TruthDetector:
     measurements only; a real camera has no truth), so that a pass with it measures the rest of
     the pipeline (tracker, Bayes filter, control, PLC, tools) and not the detector.
 
-    It reports every plant a camera sees enough of, as a camera sees it: the *visible part* of
-    the plant in this frame (the frame's label image: the pixels where no other plant's leaves
-    lie over it and inside the image), with that part's centroid, box and area, and the plant's
-    true class. A weed half under a crop leaf, or cut by the image's side edge, is reported from
-    what shows; a plant is left out only when less than ``min_area_mm2`` of it shows (nothing of
-    a hidden plant is ever reported). It does not split or merge plants (each truth plant is one
-    detection, even when its leaves touch a neighbour's) and it does not report where a hidden
-    stem is. ``label_flip`` is the chance of the wrong label.
+    It reports the plants a camera sees well enough to locate, as a camera sees them: the
+    *visible part* of the plant in this frame (the frame's label image: the pixels where no other
+    plant's leaves lie over it and inside the image), with that part's centroid, box and area,
+    and the plant's true class. A plant is left out when less than ``min_visible`` of it shows
+    (60 %: the rest is under taller leaves or outside the image, and the visible part's centroid
+    lies far from the plant's centre) or less than ``min_area_mm2``; nothing of a hidden plant is
+    ever reported. It does not split or merge plants (each truth plant is one detection, even
+    when its leaves touch a neighbour's) and it does not report where a hidden stem is.
+    ``label_flip`` is the chance of the wrong label.
+
+    ``min_visible=0`` reports every plant with ``min_area_mm2`` showing. Measured on the Table 5
+    pass stamping flat 1 m/s (seed 101, 10.5 m): never detected 12 -> 1 of 111 weeds, but treated
+    only 69 -> 70 (the partial views' centroids lie 20-25 mm from the weeds' centres: 6 of the 11
+    were fired at and missed) and shots on nothing 19 -> 51; on the sidecar test's pass it put a
+    shot 26 mm from a crop's centre. So the default stays at views that locate the plant.
 
     Parameters
     ----------
@@ -56,7 +63,7 @@ class TruthDetector:
         Probability of swapping crop and weed. Defaults to 0.
     min_visible : float
         Plants whose visible fraction (visible area over the whole plant's) is below this are not
-        reported. Defaults to 0: the visible area decides (``min_area_mm2``).
+        reported. Defaults to 0.6.
     seed : int
         Seed of the label flips. Defaults to 0.
     min_area_mm2 : float
@@ -67,7 +74,7 @@ class TruthDetector:
     def __init__(
         self,
         label_flip: float = 0.0,
-        min_visible: float = 0.0,
+        min_visible: float = 0.6,
         seed: int = 0,
         min_area_mm2: float = TRUTH_MIN_VISIBLE_MM2,
     ) -> None:
