@@ -18,6 +18,7 @@ import datetime as dt
 import logging
 import os
 import platform
+import signal
 import sys
 import time
 from dataclasses import replace
@@ -82,15 +83,19 @@ def main(argv: list[str] | None = None) -> int:
     cam = cfg.detection_camera
     frame_rate = args.frame_rate_hz or cam.frame_rate_hz
     res = f"{round(cam.width_px * scale)}x{round(cam.height_px * scale)}"
+    # SIGTERM ends a sweep like Ctrl-C: the workers are stopped, finished passes are kept
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     t0 = time.monotonic()
-    results = run_cells(
-        cells,
-        args.out,
-        args.config,
-        jobs=args.jobs,
-        resume=not args.no_resume,
-        progress=not args.no_progress,
-    )
+    try:
+        results = run_cells(
+            cells, args.out, args.config, jobs=args.jobs, resume=not args.no_resume,
+            progress=not args.no_progress,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        kept = len(list((args.out / "passes").glob("*.json")))
+        print(f"\ninterrupted: {kept} finished passes kept in {args.out / 'passes'}; "
+              "the same command goes on from there", file=sys.stderr)  # fmt: skip
+        return 130
     tracking = []
     if "tracking" in which:
         from experiments.tracking import run_point, tracking_points

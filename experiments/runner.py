@@ -181,7 +181,8 @@ def run_cells(
         next_pass(i)
     ctx = multiprocessing.get_context("spawn")  # no inherited threads or Zenoh state
     running: dict[Future[dict[str, Any]], int] = {}
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+    try:
         while todo or running:
             while todo and len(running) < jobs:
                 i, spec = todo.pop(0)
@@ -195,6 +196,14 @@ def run_cells(
                 add(r, res)
                 log.info("pass %s of %s done in %.0f s", res["key"], r.cell.label, res["wall_s"])
                 next_pass(i)
+    except BaseException:
+        # interrupted (Ctrl-C, SIGTERM) or a pass failed: stop the workers now, not after their
+        # passes; what finished is kept in passes/ for the next run
+        pool.shutdown(wait=False, cancel_futures=True)
+        for child in multiprocessing.active_children():
+            child.terminate()
+        raise
+    pool.shutdown()
     if bar is not None:
         bar.close()
     return results
