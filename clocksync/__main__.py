@@ -1,9 +1,13 @@
-"""``python -m clocksync --modbus 127.0.0.1:PORT``: estimate the PLC clock and print it."""
+"""``python -m clocksync [--config UNIT.toml] [--modbus 127.0.0.1:PORT]``: estimate the PLC clock
+and print it. The PLC endpoint, the program sources (``[gateway] st_paths``) and the bound
+(``[clocksync] bound_us``) default to the unit file's (the embedded config/unit.toml without
+``--config``); a configuration error is one message naming file, line and key, exit code 2."""
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import json
 import logging
 import sys
@@ -12,9 +16,10 @@ from dataclasses import dataclass
 
 from clocksync.estimator import EstimatorConfig
 from clocksync.sync import ClockSync, ClockSyncConfig
-from gateway.config import DEFAULT_ST
+from gateway.config import GatewayConfig
 from gateway.link import LinkError, ModbusTarget, PlcLink
 from gateway.plcmap import PlcMap
+from unitconfig import ConfigError, load_unit_config
 
 logger = logging.getLogger(__name__)
 
@@ -84,29 +89,54 @@ def parse_args(argv: list[str] | None = None) -> CliConfig:
         prog="python -m clocksync",
         description="Estimate the PLC clock (offset = PLC - PC monotonic, drift, uncertainty).",
     )
-    p.add_argument("--modbus", required=True, help="HOST:PORT (TCP) or rtu:DEVICE[@BAUD]")
-    p.add_argument("--device-id", type=int, default=1)
+    p.add_argument(
+        "--config", help="unit configuration file (default: the embedded config/unit.toml)"
+    )
+    p.add_argument(
+        "--modbus", help="HOST:PORT (TCP) or rtu:DEVICE[@BAUD] (default: the unit file's)"
+    )
+    p.add_argument("--device-id", type=int, default=None, help="default: the unit file's")
     p.add_argument(
         "--st",
         action="append",
-        help="PLC program sources (default: plc/st_src/app and platform/softplc)",
+        help="PLC program sources (default: the unit file's [gateway] st_paths)",
     )
     p.add_argument("--duration", type=float, default=3.0, help="seconds of exchanges (default 3)")
     p.add_argument("--period-ms", type=float, default=10.0, help="ms between exchanges")
-    p.add_argument("--bound-us", type=float, default=1000.0, help="'good enough' bound, us")
+    p.add_argument(
+        "--bound-us",
+        type=float,
+        default=None,
+        help="'good enough' bound, us (default: [clocksync] bound_us, 1000)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("-v", "--verbose", action="store_true")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if a.verbose else logging.WARNING)
+    unit = GatewayConfig.from_unit_config(load_unit_config(a.config))
+    device_id = a.device_id if a.device_id is not None else unit.modbus.device_id
+    if a.modbus:
+        target = ModbusTarget.parse(a.modbus, device_id=device_id)
+    else:
+        target = dataclasses.replace(unit.modbus, device_id=device_id)
     return CliConfig(
-        target=ModbusTarget.parse(a.modbus, device_id=a.device_id),
-        st_paths=a.st or [str(p) for p in DEFAULT_ST],
+        target=target,
+        st_paths=a.st or unit.st_paths(),
         duration_s=a.duration,
         period_s=a.period_ms / 1000.0,
-        bound_us=a.bound_us,
+        bound_us=a.bound_us if a.bound_us is not None else unit.clocksync.bound_us,
         as_json=a.json,
     )
 
 
+def cli(argv: list[str] | None = None) -> int:
+    try:
+        cfg = parse_args(argv)
+    except (ConfigError, ValueError) as exc:
+        logger.error("configuration error: %s", exc)
+        return 2
+    return main(cfg)
+
+
 if __name__ == "__main__":
-    sys.exit(main(parse_args()))
+    sys.exit(cli())

@@ -15,12 +15,16 @@ import zenoh
 from gateway.config import GatewayConfig, ZenohSettings
 from gateway.core import Gateway
 from gateway.link import ModbusTarget
+from gateway.plcmap import PlcMap, PlcMapError
+from plc.runtime.diagnostics import CheckError
 from plc.runtime.engine import quiet_gc, set_timer_slack
+from unitconfig import ConfigError, load_unit_config
+from unitconfig.errors import find_line
 
 logger = logging.getLogger(__name__)
 
 
-async def _run(config: GatewayConfig) -> None:
+async def _run(config: GatewayConfig, pmap: PlcMap | None = None) -> None:
     with zenoh.open(config.zenoh.to_zenoh()) as session:
         logger.info(
             "zenoh %s listen=%s connect=%s",
@@ -28,7 +32,7 @@ async def _run(config: GatewayConfig) -> None:
             config.zenoh.listen,
             config.zenoh.connect,
         )
-        gw = Gateway(config, session)
+        gw = Gateway(config, session, pmap=pmap)
         quiet_gc()  # no full GC pass of tens of ms in the middle of a batch
         set_timer_slack(1_000)  # the loop's waits end within ~1 us, not the kernel's 50 us
         await gw.run()
@@ -42,16 +46,47 @@ def _loop() -> asyncio.AbstractEventLoop:
     return asyncio.SelectorEventLoop(selectors.SelectSelector())
 
 
-def main(config: GatewayConfig) -> int:
+def main(config: GatewayConfig, pmap: PlcMap | None = None) -> int:
+    """Run the gateway until interrupted. An exception that ends it (a bug in one of its loops,
+    never one message or command) propagates: the process exits non-zero and its supervisor
+    restarts it (docs/gateway.md)."""
     try:
         with asyncio.Runner(loop_factory=_loop) as runner:
-            runner.run(_run(config))
+            runner.run(_run(config, pmap))
     except KeyboardInterrupt:
         logger.info("stopped")
     return 0
 
 
+def plc_map(config: GatewayConfig, where: str = "--st") -> PlcMap:
+    """The register map of the PLC program the configuration names; a program that does not
+    load is a :class:`ConfigError` naming ``where`` (the unit file's line of ``st_paths``)."""
+    try:
+        return PlcMap.from_st(config.st_paths())
+    except (CheckError, PlcMapError, OSError) as exc:
+        raise ConfigError(
+            [f"{where}: gateway.st_paths: the PLC program does not load: {exc}"]
+        ) from None
+
+
+def cli(argv: list[str] | None = None) -> int:
+    """``python -m gateway``: a configuration error is one message (file, line, key), exit 2."""
+    try:
+        config, where = _parse(argv)
+        pmap = plc_map(config, where)
+    except (ConfigError, ValueError) as exc:
+        logger.error("configuration error: %s", exc)
+        return 2
+    return main(config, pmap)
+
+
 def parse_args(argv: list[str] | None = None) -> GatewayConfig:
+    """The configuration of ``python -m gateway ARGV``; raises ConfigError or ValueError."""
+    return _parse(argv)[0]
+
+
+def _parse(argv: list[str] | None) -> tuple[GatewayConfig, str]:
+    """The configuration and where its ``st_paths`` came from (``file:line`` or ``--st``)."""
     p = argparse.ArgumentParser(
         prog="python -m gateway",
         description="Zenoh targets -> PLC mailbox (Modbus TCP/RTU); fates and status on Zenoh.",
@@ -71,9 +106,10 @@ def parse_args(argv: list[str] | None = None) -> GatewayConfig:
         level=logging.DEBUG if a.verbose else logging.INFO,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
-    from unitconfig import load_unit_config
-
-    cfg = GatewayConfig.from_unit_config(load_unit_config(a.config))
+    unit = load_unit_config(a.config)
+    cfg = GatewayConfig.from_unit_config(unit)
+    line = find_line(unit._text, ("gateway", "st_paths")) if unit._text else None
+    where = f"{unit.source}:{line}" if line else str(unit.source)
     if a.unit:
         cfg = dataclasses.replace(cfg, unit=a.unit)
     if a.modbus:
@@ -99,8 +135,9 @@ def parse_args(argv: list[str] | None = None) -> GatewayConfig:
         cfg = dataclasses.replace(
             cfg, gateway=cfg.gateway.model_copy(update={"st_paths": list(a.st)})
         )
-    return cfg
+        where = "--st"
+    return cfg, where
 
 
 if __name__ == "__main__":
-    sys.exit(main(parse_args()))
+    sys.exit(cli())

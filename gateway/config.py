@@ -8,7 +8,7 @@ import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import zenoh
 from pydantic import BaseModel, ConfigDict, Field
@@ -63,7 +63,12 @@ class GatewaySection(BaseModel):
     backoff_min_ms: float = Field(default=20.0, gt=0)
     backoff_max_ms: float = Field(default=2000.0, gt=0)
     lanes: int = Field(default=9, ge=1, le=255)
-    lead_time_us: list[int] | None = Field(default=None, min_length=3, max_length=3)
+    lead_time_us: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] | None = Field(
+        default=None,
+        min_length=3,
+        max_length=3,
+        description="LeadTimeUs per list (a DINT; the PLC clamps to [0, MaxLeadTimeUs])",
+    )
     forget_after_s: float = Field(default=1.0, gt=0, description="keep a fired target this long")
 
 

@@ -7,7 +7,7 @@ import tomllib
 from pathlib import Path
 
 from unitconfig.errors import ConfigError, validation_error
-from unitconfig.model import UnitConfig
+from unitconfig.model import UnitConfig, validate_strict
 
 log = logging.getLogger(__name__)
 
@@ -23,7 +23,7 @@ def parse_unit_config(text: str, source: Path | None = None) -> UnitConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError([f"{where}: TOML syntax error: {exc}"]) from None
     try:
-        cfg = UnitConfig.model_validate(raw)
+        cfg = validate_strict(UnitConfig, raw)
     except Exception as exc:  # pydantic.ValidationError
         raise validation_error(exc, source, text) from None
     cfg._source = source

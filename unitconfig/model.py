@@ -8,6 +8,7 @@ so the file stays one file while each part owns its schema.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -16,10 +17,20 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
 M = TypeVar("M", bound=BaseModel)
 
 
-class _Strict(BaseModel):
-    """Base of every section: unknown keys are errors (a typo must not pass silently)."""
+def validate_strict(model: type[M], raw: Any) -> M:
+    """Validate a parsed TOML table with ``model`` in pydantic's strict mode, as JSON: a
+    boolean is not a number (``x_mm = true`` is refused, not 1.0 mm), a number not a boolean, a
+    string not a number, a float not an integer (``lanes = 9.0``); an integer is still a float
+    (``x_mm = 5``), an array a tuple, a string an enum member. Raises pydantic's
+    ValidationError (the callers turn it into a ConfigError with file, line and key)."""
+    return model.model_validate_json(json.dumps(raw, default=str), strict=True)
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+
+class _Strict(BaseModel):
+    """Base of every section: unknown keys are errors (a typo must not pass silently); no NaN
+    or infinity (TOML has ``nan`` and ``inf``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class UnitSection(_Strict):
@@ -239,13 +250,15 @@ class UnitConfig(BaseModel):
     def section(self, name: str, model: type[M]) -> M:
         """Validate the top-level table ``name`` with a part's own model.
 
-        A missing table gives the model's defaults (an error when it has required keys). Errors
-        are :class:`~unitconfig.errors.ConfigError` naming the file, the key and what was expected.
+        A missing table gives the model's defaults (an error when it has required keys). Types
+        are strict (:func:`validate_strict`: no boolean for a number). Errors are
+        :class:`~unitconfig.errors.ConfigError` naming the file, the line, the key and what was
+        expected.
         """
         from unitconfig.errors import validation_error  # local: errors imports nothing of ours
 
         raw = (self.model_extra or {}).get(name, {})
         try:
-            return model.model_validate(raw)
+            return validate_strict(model, raw)
         except Exception as exc:  # pydantic.ValidationError, re-raised with file and key
             raise validation_error(exc, self._source, self._text, prefix=(name,)) from None
