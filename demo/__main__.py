@@ -48,6 +48,11 @@ def main(argv: list[str] | None = None) -> int:
         help="plant detector: the ONNX model, or the simulator's truth (checks the rest)",
     )  # fmt: skip
     ap.add_argument(
+        "--truth-label-flip", type=float, default=d.truth_label_flip,
+        help="--detector truth: chance that a label is swapped (default "
+        f"{d.truth_label_flip:g}; 0: detection out of the picture)",
+    )  # fmt: skip
+    ap.add_argument(
         "--live-render", dest="prerender", action="store_false",
         help="render the frames during the pass (default: before it, so rendering does not "
         "compete with the pipeline for the CPU)",
@@ -63,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=d.out_dir, help="output folder")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
+    if not 0.0 <= args.truth_label_flip <= 1.0:
+        ap.error(f"--truth-label-flip {args.truth_label_flip:g}: expected a probability, 0 to 1")
     logging.basicConfig(
         level=logging.DEBUG if args.verbose else logging.INFO,
         format="%(asctime)s %(name)s %(levelname)s %(message)s",

@@ -75,6 +75,8 @@ class DemoOptions:
     tolerance_mm: float = 10.0
     startup_timeout_s: float = 60.0
     detector: str = "model"  # "truth": the simulator's plant masks (a check of everything else)
+    # "truth": the chance that a label is swapped (exercises the Bayes filter; 0: exact labels)
+    truth_label_flip: float = 0.05
     prerender: bool = True  # render the pass before it starts (False: render live); wall only
     clock: str = "wall"  # "wall" or "virtual"
     modbus_rtt_us: float = 150.0  # virtual only
@@ -351,7 +353,7 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
             st = status.wait_for(lambda s: s.get("mode") == 1, 10.0, "the PLC in AUTO")
             log.info("PLC in AUTO; clock %s", st.get("clock"))
 
-            detector = make_detector(opts.detector, cfg)
+            detector = make_detector(opts.detector, cfg, opts.truth_label_flip)
             log_pass(opts)
             # The pass starts now: exposure stamps from the PC monotonic clock.
             scenario = Scenario.model_validate(

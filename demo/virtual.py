@@ -200,7 +200,7 @@ async def _closed_loop(cfg: UnitConfig, opts: DemoOptions, observer: Any) -> dic
         )
         log.info("PLC in AUTO at %.3f s; clock %s", now_ns() / 1e9, st.get("clock"))
 
-        detector = make_detector(opts.detector, cfg)
+        detector = make_detector(opts.detector, cfg, opts.truth_label_flip)
         log_pass(opts)
         scenario = Scenario.model_validate(
             {**scenario_fields(opts), "t0_ns": now_ns() + PASS_LEAD_NS}

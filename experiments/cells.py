@@ -45,6 +45,9 @@ class PassSpec:
         ``stamping``, ``spraying`` (every weed to that tool) or ``both`` (the size rule).
     detector : str
         ``truth`` (the simulator's plants) or ``model`` (the unit's learned detector).
+    label_flip : float
+        ``truth``: chance that a label is swapped. Defaults to 0 (detection out of the picture;
+        the demo's 0.05 exercises the Bayes filter instead).
     weed_density_per_m2 : float
         Weeds per square metre.
     weed_shapes : tuple of str
@@ -66,6 +69,7 @@ class PassSpec:
     terrain: str = "flat"
     tool: Tool = "both"
     detector: str = "truth"
+    label_flip: float = 0.0
     weed_density_per_m2: float = 40.0
     weed_shapes: tuple[str, ...] = ("broadleaf", "grass")
     crop_missing_prob: float = 0.05

@@ -84,6 +84,7 @@ def run_pass(spec: PassSpec, config_path: str | None, out_dir: Path) -> dict[str
         stage=spec.stage,
         terrain=spec.terrain,
         detector=spec.detector,
+        truth_label_flip=spec.label_flip,
         weed_shapes=tuple(spec.weed_shapes),
         crop_missing_prob=spec.crop_missing_prob,
         out_dir=out_dir,

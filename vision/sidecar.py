@@ -285,10 +285,13 @@ def zenoh_config(endpoint: Any, listen: list[str] | None = None, connect: list[s
     return conf
 
 
-def make_detector(kind: str, unit_config: Any) -> Any:
+def make_detector(kind: str, unit_config: Any, label_flip: float = 0.05) -> Any:
+    """The plant detector ``kind``: ``model`` (the unit's ONNX model) or ``truth`` (the
+    simulator's plants, each label swapped with probability ``label_flip``, which exercises the
+    Bayes filter; 0 takes detection out of the picture altogether)."""
     if kind == "truth":
         logger.warning("detector 'truth' reads the simulator's ground truth: tests only")
-        return TruthDetector(label_flip=0.05)
+        return TruthDetector(label_flip=label_flip)
     if kind == "model":
         from vision.detector import Detector
 
