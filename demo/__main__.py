@@ -22,7 +22,9 @@ from pathlib import Path
 
 from demo.closed_loop import DemoOptions, run
 from demo.virtual import run_virtual
+from gateway.config import GatewayConfig
 from unitconfig import ConfigError, load_unit_config
+from vision.tracker.config import TrackerConfig
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,6 +78,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         cfg = load_unit_config(args.config)
+        # the parts' tables, checked before anything starts (a bad one is one message, not a
+        # part that exits early)
+        GatewayConfig.from_unit_config(cfg)
+        cfg.section("tracker", TrackerConfig)
     except ConfigError as exc:
         print(exc, file=sys.stderr)
         return 2
