@@ -302,3 +302,64 @@ def test_pose_track_gives_the_yaw_rate_and_no_sideways_speed_on_a_constant_turn(
         # camera 3 of the next interval first: the provisional pose is not used for the yaw rate
         p.add(step(400 * ms, 450 * ms, -800.0))
         assert p.yaw_rate_rad_s(window_s=0.15, complete_only=True) == yaw_rate
+
+
+def _wobble_track(t_end_ms: float, step_ms: float = 50.0) -> tuple[PoseTrack, float]:
+    """A pose track of a 1 m/s pass with a 0.9 Hz steering wobble of the heading (yaw rate
+    amplitude 85 mrad/s, ~60 mrad/s RMS: the simulator's at 1 m/s), measured by cameras at
+    x = 0 and -800 mm; returns it and the true yaw rate at ``t_end_ms``, rad/s."""
+    ms = 1_000_000
+    f_hz, amp_rad = 0.9, 0.085 / (2 * math.pi * 0.9)
+
+    def heading(t_ms: float) -> float:
+        return amp_rad * math.sin(2 * math.pi * f_hz * t_ms / 1000.0)
+
+    p = PoseTrack(yaw_sigma_rad=1.0)
+    p.start(0)
+    n = round(t_end_ms / step_ms)
+    for k in range(n):
+        t0, t1 = k * step_ms, (k + 1) * step_ms
+        dth = heading(t1) - heading(t0)
+        for cam_x in (0.0, -800.0):
+            p.add(MotionStep(int(t0 * ms), int(t1 * ms), step_ms, dth * cam_x, 0.01, 0.01,
+                             "visual", cam_x_mm=cam_x))  # fmt: skip
+    true_rate = amp_rad * 2 * math.pi * f_hz * math.cos(2 * math.pi * f_hz * n * step_ms / 1000.0)
+    return p, true_rate
+
+
+def test_yaw_rate_fit_at_the_newest_pose_follows_a_steering_wobble() -> None:
+    """The window mean over 0.15 s is the rate 75 ms ago: against a 0.9 Hz wobble at 1 m/s it
+    was off by 35-38 mrad/s RMS on the simulator (of ~60; 24 mrad/s here, without noise). A
+    parabola fitted to the last 0.2 s of headings, differentiated at the newest pose (the
+    tracker's estimate), must be off by less than a third of that (7 mrad/s: the parabola's
+    bias against the sinusoid); a line fitted over the window is a mean rate (no better)."""
+    err_mean, err_fit, err_line = [], [], []
+    for t_end in range(600, 3000, 50):
+        p, true_rate = _wobble_track(float(t_end))
+        err_mean.append(p.yaw_rate_rad_s(window_s=0.15, complete_only=True) - true_rate)
+        err_fit.append(p.yaw_rate_fit_rad_s(window_s=0.2, complete_only=True) - true_rate)
+        err_line.append(p.yaw_rate_fit_rad_s(0.25, complete_only=True, degree=1) - true_rate)
+
+    def rms(a: list[float]) -> float:
+        return float(np.sqrt(np.mean(np.square(a))))
+
+    assert rms(err_mean) > 0.02  # the lag of the mean
+    assert rms(err_fit) < rms(err_mean) / 3
+    assert rms(err_fit) < 0.008
+    assert rms(err_line) > rms(err_mean) / 2
+
+
+def test_yaw_rate_fit_is_exact_on_a_constant_turn_and_degrades_gracefully() -> None:
+    ms = 1_000_000
+    p = PoseTrack(yaw_sigma_rad=1.0)
+    assert p.yaw_rate_fit_rad_s() == 0.0  # no history
+    p.start(0)
+    for k in range(10):  # 20 mrad/s: 1 mrad per 50 ms step
+        for cam_x in (0.0, -800.0):
+            p.add(MotionStep(k * 50 * ms, (k + 1) * 50 * ms, 10.0, 1e-3 * cam_x, 0.01, 0.01,
+                             "visual", cam_x_mm=cam_x))  # fmt: skip
+        # two poses: their difference; three: a line; four and more: the parabola
+        assert p.yaw_rate_fit_rad_s(window_s=0.25) == pytest.approx(0.02, rel=1e-6)
+        assert p.yaw_rate_fit_rad_s(window_s=0.25, degree=1) == pytest.approx(0.02, rel=1e-6)
+    with pytest.raises(ValueError, match="degree"):
+        p.yaw_rate_fit_rad_s(degree=3)

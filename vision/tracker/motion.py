@@ -487,6 +487,50 @@ class PoseTrack:
         i, k = self._window(window_s, complete_only)
         return (self._p[k][2] - self._p[i][2]) / ((self._t[k] - self._t[i]) / 1e9)
 
+    def yaw_rate_fit_rad_s(
+        self, window_s: float = 0.2, complete_only: bool = False, degree: int = 2
+    ) -> float:
+        """Yaw rate at the newest pose (rad/s, counter-clockwise positive) from a least-squares
+        polynomial fit of the heading against time over the last ``window_s``; 0 with no history.
+
+        The window mean of :meth:`yaw_rate_rad_s` is the rate half a window ago: against the
+        simulator's ~0.9 Hz steering wobble at 1 m/s a 0.15 s mean lagged by ~75 ms and was off
+        by 35-38 mrad/s RMS (of a true ~60). A quadratic (``degree = 2``) fit of the heading
+        differentiated at the newest pose has no such lag for a rate that changes linearly; its
+        bias against a sinusoid grows with the window, its noise shrinks: over 0.2 s it was off
+        by 15-19 mrad/s on the same passes (0.15 s: 19-29, 0.25 s: 18-23, 0.4 s: 33-38). With
+        fewer poses than the fit needs the degree drops (a line: the mean rate; two poses: their
+        difference).
+
+        Parameters
+        ----------
+        window_s : float
+            Length of the fitted history, s. Defaults to 0.2.
+        complete_only : bool
+            As for :meth:`velocity_mps`: end at the newest interval every camera has measured.
+            Defaults to False.
+        degree : int
+            1 (a line: the mean rate over the window) or 2 (a parabola, differentiated at the
+            newest pose). Defaults to 2.
+
+        Returns
+        -------
+        float
+            rad/s.
+        """
+        if degree not in (1, 2):
+            raise ValueError(f"degree = {degree!r}: expected 1 or 2")
+        if len(self._t) < 2:
+            return 0.0
+        i, k = self._window(window_s, complete_only)
+        t = (np.asarray(self._t[i : k + 1], dtype=float) - self._t[k]) / 1e9  # s, newest = 0
+        th = np.array([p[2] for p in self._p[i : k + 1]])
+        span = -t[0]  # > 0: the window holds at least two poses
+        deg = max(1, min(degree, len(t) - 2))  # a parabola from 4 poses, a line below
+        # scaled time keeps the fit well conditioned; the rate at t = 0 is coef[1] / span
+        coef = np.polynomial.polynomial.polyfit(t / span, th - th[-1], deg)
+        return float(coef[1] / span)
+
 
 def to_vehicle(pose: tuple[float, float, float], xw: np.ndarray, yw: np.ndarray):
     """World points -> vehicle frame at ``pose``."""

@@ -17,7 +17,7 @@ import argparse
 import json
 import logging
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -323,23 +323,42 @@ def score_targets(cfg, world, t0_ns: int, msgs: list[TargetMessage]):
 
 
 #: Time-to-go bins of :func:`prediction_errors`, s.
-PREDICTION_BINS_S = ((0.0, 0.3), (0.3, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 6.0))
+PREDICTION_BINS_S = ((0.0, 0.2), (0.2, 0.4), (0.4, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 6.0))
+
+
+#: Yaw-rate estimators compared by :func:`prediction_errors`: name -> (method, window s, degree).
+YAW_ESTIMATORS: dict[str, tuple[str, float, int]] = {
+    "mean_150ms": ("mean", 0.15, 1),
+    "line_250ms": ("fit", 0.25, 1),
+    "quad_150ms": ("fit", 0.15, 2),
+    "quad_200ms": ("fit", 0.20, 2),
+    "quad_250ms": ("fit", 0.25, 2),
+    "quad_400ms": ("fit", 0.40, 2),
+}
 
 
 def prediction_errors(
     unit_config: Any,
     world: Any,
     scale: float,
-    yaw_rate_horizon_ms: float = 500.0,
+    yaw_horizons_mm: Sequence[float] = (50.0, 100.0, 200.0),
     every: int = 5,
 ) -> dict[str, Any]:
     """Lateral prediction error of Eq. 8 at the front rank against the simulator's truth, by the
-    time the weed still has to go, for three motion models fed the same tracker states: planar
-    (no yaw rate), the yaw rate held throughout (a constant-rate turn) and the yaw rate held for
-    ``yaw_rate_horizon_ms``. The sidecar runs the pass (truth detector, 5 % flipped labels, the
-    unit's delays); every ``every``-th call of its controller is sampled. RMS in mm, with the
-    tracking error of the weed's position at the time of the estimate (``now_rms_mm``) and the
-    estimated yaw rate against the true one (``yaw_rate_*``)."""
+    time the weed still has to go, for the motion models fed the same tracker states: planar (no
+    yaw rate), the tracker's yaw rate held throughout (a constant-rate turn), and each yaw-rate
+    estimator of :data:`YAW_ESTIMATORS` held over each of ``yaw_horizons_mm`` of travel (then the
+    heading). The sidecar runs the pass (truth detector, 5 % flipped labels, the unit's delays);
+    every ``every``-th call of its controller is sampled.
+
+    Returns
+    -------
+    dict
+        ``front_rank_lateral``: per time-to-go bin, RMS in mm of each model
+        (``<estimator>_h<mm>_rms_mm``), the tracking error of the weed's position at the time of
+        the estimate (``now_rms_mm``), the true yaw rate and each estimator's error against it
+        (rad/s RMS); ``best``: the best estimator and horizon per bin.
+    """
     from vision.delays import DelayInjector
     from vision.predictive_control import Velocity, ground_point_after, time_to_tool_ms
     from vision.sidecar import Sidecar
@@ -349,11 +368,21 @@ def prediction_errors(
     t0_ns = world.scenario.t0_ns
     car = Sidecar(unit_config, TruthDetector(label_flip=0.05, seed=2), camera_scale=scale,
                   delay=DelayInjector.from_config(unit_config.delays), first_target_id=1)  # fmt: skip
-    calls: list[tuple[Any, Any]] = []
+    calls: list[tuple[Any, Any, dict[str, float]]] = []
     plan = car.control.plan
+    pose = car.tracker.pose
+
+    def rates() -> dict[str, float]:
+        out = {}
+        for name, (kind, win, deg) in YAW_ESTIMATORS.items():
+            if kind == "mean":
+                out[name] = pose.yaw_rate_rad_s(window_s=win, complete_only=True)
+            else:
+                out[name] = pose.yaw_rate_fit_rad_s(window_s=win, complete_only=True, degree=deg)
+        return out
 
     def recording_plan(w: Any, v: Any, now_ns: int, crops: Any = ()) -> list[TargetMessage]:
-        calls.append((w, v))
+        calls.append((w, v, rates()))
         return plan(w, v, now_ns, crops)
 
     car.control.plan = recording_plan  # type: ignore[method-assign]
@@ -362,12 +391,12 @@ def prediction_errors(
     centres = np.array([world.plant_centre_mm(p) for p in weeds]).reshape(-1, 2)
     x_tool = unit_config.tools.front_stamp.x_mm
     rows = []
-    for w, v in calls[::every]:
+    for w, v, est in calls[::every]:
         if not len(centres) or v.vx_mps <= 0:
             continue
         t_s = (w.t_ns - t0_ns) / 1e9
-        pose = world.pose(t_s)
-        f = pose.to_field(np.array([w.x_mm, w.y_mm, 0.0]))
+        wp = world.pose(t_s)
+        f = wp.to_field(np.array([w.x_mm, w.y_mm, 0.0]))
         d = np.hypot(centres[:, 0] - f[0], centres[:, 1] - f[1])
         i = int(np.argmin(d))
         if d[i] > 10.0:
@@ -375,16 +404,18 @@ def prediction_errors(
         passing = world.machine.pass_over(centres[i, 0], centres[i, 1], x_tool, world.end_s + 10)
         if passing is None:
             continue
-        now = pose.rotation.T @ (np.array([*centres[i], pose.z_mm]) - pose.translation)
+        now = wp.rotation.T @ (np.array([*centres[i], wp.z_mm]) - wp.translation)
         before, after = world.pose(t_s - 0.01), world.pose(t_s + 0.01)
-        row = {
-            "to_go_s": passing[0] - t_s,
-            "now": w.y_mm - float(now[1]),
-            "yaw_est": v.yaw_rate_rad_s,
-            "yaw_true": np.radians(after.yaw_deg - before.yaw_deg) / 0.02,
+        yaw_true = float(np.radians(after.yaw_deg - before.yaw_deg) / 0.02)
+        row = {"to_go_s": passing[0] - t_s, "now": w.y_mm - float(now[1]), "yaw_true": yaw_true}
+        models: dict[str, tuple[Any, float | None]] = {
+            "planar": (Velocity(v.vx_mps, v.vy_mps), None),
+            "constant_rate": (v, None),
         }
-        models = {"planar": (Velocity(v.vx_mps, v.vy_mps), None), "constant_rate": (v, None),
-                  "horizon": (v, yaw_rate_horizon_ms)}  # fmt: skip
+        for name, r in est.items():
+            row[f"yaw_err_{name}"] = r - yaw_true
+            for h_mm in yaw_horizons_mm:
+                models[f"{name}_h{h_mm:g}"] = (Velocity(v.vx_mps, v.vy_mps, r), h_mm / v.vx_mps)
         for name, (vel, h) in models.items():
             dt = time_to_tool_ms(w.x_mm, w.y_mm, vel, x_tool, h)
             y = np.nan if dt is None else ground_point_after(w.x_mm, w.y_mm, vel, dt, h)[1]
@@ -397,23 +428,22 @@ def prediction_errors(
         return round(float(np.sqrt(np.mean(a * a))), digits) if len(a) else float("nan")
 
     bins = []
+    model_names = [k for k in (rows[0] if rows else {}) if k not in ("to_go_s", "now", "yaw_true")]
     for lo, hi in PREDICTION_BINS_S:
         sel = [r for r in rows if lo <= r["to_go_s"] < hi]
         if not sel:
             continue
-        yaw_err = [r["yaw_est"] - r["yaw_true"] for r in sel]
-        bins.append(
-            {
-                "to_go_s": [lo, hi],
-                "samples": len(sel),
-                "planar_rms_mm": rms([r["planar"] for r in sel]),
-                "constant_rate_rms_mm": rms([r["constant_rate"] for r in sel]),
-                f"horizon_{yaw_rate_horizon_ms:g}ms_rms_mm": rms([r["horizon"] for r in sel]),
-                "now_rms_mm": rms([r["now"] for r in sel]),
-                "yaw_rate_true_rms_rad_s": rms([r["yaw_true"] for r in sel], 4),
-                "yaw_rate_error_rms_rad_s": rms(yaw_err, 4),
-            }
-        )
+        b: dict[str, Any] = {"to_go_s": [lo, hi], "samples": len(sel)}
+        for m in model_names:
+            if m.startswith("yaw_err_"):
+                b[f"{m}_rms_rad_s"] = rms([r[m] for r in sel], 4)
+            else:
+                b[f"{m}_rms_mm"] = rms([r[m] for r in sel])
+        b["now_rms_mm"] = rms([r["now"] for r in sel])
+        b["yaw_rate_true_rms_rad_s"] = rms([r["yaw_true"] for r in sel], 4)
+        mm = {k: v for k, v in b.items() if k.endswith("_rms_mm") and k != "now_rms_mm"}
+        b["best"] = min(mm, key=lambda k: mm[k]) if mm else None
+        bins.append(b)
     return {"front_rank_lateral": bins, "controller_calls": len(calls)}
 
 
@@ -506,9 +536,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "--prediction",
         action="store_true",
         help="lateral prediction error of Eq. 8 at the front rank by time to go (planar, "
-        "constant yaw rate, yaw rate held --yaw-horizon-ms), running the sidecar",
+        "constant yaw rate, each yaw-rate estimator held over each --yaw-horizon-mm of travel), "
+        "running the sidecar",
     )
-    ap.add_argument("--yaw-horizon-ms", type=float, default=500.0)
+    ap.add_argument(
+        "--yaw-horizon-mm",
+        type=float,
+        nargs="+",
+        default=[50.0, 100.0, 200.0],
+        help="travel over which the turn is extrapolated before the heading is held, mm",
+    )
     ap.add_argument(
         "--write-baseline",
         action="store_true",
@@ -527,7 +564,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     tcfg = cfg.section("tracker", TrackerConfig)
     with World(cfg, sc) as world:
         if args.prediction:
-            res = prediction_errors(cfg, world, args.scale, args.yaw_horizon_ms)
+            res = prediction_errors(cfg, world, args.scale, args.yaw_horizon_mm)
         else:
             res = evaluate(cfg, world.frames(), args.scale, args.delay_s, tracker_config=tcfg)
     logging.getLogger(__name__).info("%s", res)

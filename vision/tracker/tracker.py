@@ -50,6 +50,10 @@ logger = logging.getLogger(__name__)
 
 _MAX_HANDOVER_ATTEMPTS = 4
 _VELOCITY_WINDOW_S = 0.15  # short: braking and accelerating must show at once (steps are precise)
+#: The yaw rate is the slope at the newest pose of a parabola fitted to the heading over this long
+#: (a window mean lags the steering by half its length; docs/tracking.md).
+_YAW_FIT_WINDOW_S = 0.2
+_YAW_FIT_DEGREE = 2
 _Z_MIN_MM = -20.0  # fitted heights are clamped: noise may give slightly negative values
 _Z_MAX_MM = 250.0
 
@@ -713,11 +717,14 @@ class Tracker:
         return float(xv), float(yv)
 
     def velocity(self) -> Velocity:
-        """The vehicle's motion for predictive control: mean velocity (m/s) and yaw rate (rad/s)
-        over the last ``_VELOCITY_WINDOW_S``, ending at the newest pose every camera has
-        measured."""
+        """The vehicle's motion for predictive control, ending at the newest pose every camera
+        has measured: the mean velocity (m/s) over the last ``_VELOCITY_WINDOW_S``, and the yaw
+        rate (rad/s) at that pose from a quadratic fit of the heading over the last
+        ``_YAW_FIT_WINDOW_S`` (:meth:`PoseTrack.yaw_rate_fit_rad_s`)."""
         vx, vy = self.pose.velocity_mps(window_s=_VELOCITY_WINDOW_S, complete_only=True)
-        yaw_rate = self.pose.yaw_rate_rad_s(window_s=_VELOCITY_WINDOW_S, complete_only=True)
+        yaw_rate = self.pose.yaw_rate_fit_rad_s(
+            window_s=_YAW_FIT_WINDOW_S, complete_only=True, degree=_YAW_FIT_DEGREE
+        )
         return Velocity(vx, vy, yaw_rate)
 
     def weed_states(self, t_ns: int | None = None) -> list[WeedState]:
