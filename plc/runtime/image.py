@@ -59,6 +59,26 @@ _BASE = {"IX": 0, "QX": 0, "IW": 0, "QW": 0, "MW": 1024, "MD": 2048, "ML": 4096}
 _WORDS = {"IX": 0, "QX": 0, "IW": 1, "QW": 1, "MW": 1, "MD": 2, "ML": 4}
 
 
+# Located outputs: the program's (see program_owned)
+OUTPUT_AREAS = ("QX", "QW")
+
+
+def program_owned(located: list[LocatedVar]) -> dict[str, bytearray]:
+    """Which Modbus addresses belong to the program: per table (coils, holding registers), a
+    mask with 1 at every address a located output (%QX, %QW) occupies.
+
+    The rule (docs/softplc.md, "Outputs belong to the program"): a variable located in an output
+    area is the program's output: it alone writes it, and a Modbus write that touches one of its
+    addresses is refused (exception 2) and changes nothing. The PC's side of the interface is
+    memory (%MW, %MD, %ML), which the program reads and a master writes; inputs (%IX, %IW)
+    cannot be written over Modbus at all.
+    """
+    masks = {"coils": bytearray(N_BITS), "holding_registers": bytearray(N_HOLDING_REGISTERS)}
+    for p in modbus_map([lv for lv in located if lv.area in OUTPUT_AREAS]):
+        masks[p.table][p.address : p.address + p.count] = b"\x01" * p.count
+    return masks
+
+
 def modbus_map(located: list[LocatedVar]) -> list[ModbusPoint]:
     """Located variables -> Modbus points with OpenPLC's map (see README), sorted by address."""
     out = []

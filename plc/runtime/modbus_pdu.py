@@ -10,6 +10,11 @@ Checks in the order of the Modbus application protocol (v1.1b3, section 7): func
 2); an internal error answers exception 4 and is logged. The request is never able to stop the
 runtime.
 
+Outputs belong to the program: a write (FC 5, 6, 15, 16, 22, or the write of FC 23) that touches
+an address of a located output (%QX, %QW; ``plc.runtime.image.program_owned``) is refused with
+exception 2 and writes nothing, so a client can neither change what the program reads back nor
+what the outputs show between scans. OpenPLC v3 accepts such a write (docs/softplc.md).
+
 Written for speed: the gateway's mailbox pipeline sends about two requests per millisecond, and
 every microsecond spent here is taken from the scan thread by the GIL. No allocation beyond the
 response and the value lists, no per-request objects.
@@ -20,10 +25,11 @@ from __future__ import annotations
 import logging
 import struct
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
-from .image import N_BITS, N_HOLDING_REGISTERS, N_INPUT_REGISTERS
+from .image import N_BITS, N_HOLDING_REGISTERS, N_INPUT_REGISTERS, program_owned
 
 logger = logging.getLogger(__name__)
 
@@ -77,6 +83,13 @@ class ServerStats:
     requests: int = 0
     exceptions: int = 0
     errors: int = 0
+    refused_writes: int = 0  # writes to a program-owned output, answered exception 2
+    # transports (plc.runtime.modbus_server)
+    framing_errors: int = 0  # TCP headers that are not Modbus, RTU frames dropped
+    connections: int = 0  # TCP connections accepted
+    refused: int = 0  # TCP connections closed at once: max_connections reached
+    idle_closed: int = 0  # TCP connections closed by the idle timeout
+    paused: int = 0  # times a TCP connection was not read: its replies above high water
 
 
 def _exception(fc: int, code: int) -> bytes:
@@ -89,6 +102,12 @@ def _pack_bits(bits: list[Any]) -> bytes:
         if b:
             out[i >> 3] |= 1 << (i & 7)
     return bytes(out)
+
+
+def _end_of(mask: bytearray) -> int:
+    """One past the last address set in ``mask`` (0 when none is)."""
+    last = mask.rfind(1)
+    return last + 1
 
 
 def _unpack_bits(payload: bytes, count: int) -> list[bool]:
@@ -121,6 +140,13 @@ class PduHandler:
         }
         if len(self._co) != BIT_TABLE_SIZE or len(self._hr) != HOLDING_TABLE_SIZE:
             raise ValueError("the process image does not have OpenPLC's table sizes")
+        # the program's outputs (%QX, %QW located variables): a write touching one is refused
+        owned = program_owned(list(getattr(rt, "located", ())))
+        self._co_owned = owned["coils"]
+        self._hr_owned = owned["holding_registers"]
+        self._co_owned_end = _end_of(self._co_owned)
+        self._hr_owned_end = _end_of(self._hr_owned)
+        self._refusal_logged_at = -1e9
 
     def handle(self, pdu: bytes) -> bytes:
         """The response PDU (an exception response for a bad request). ``pdu`` is not empty."""
@@ -139,6 +165,26 @@ class PduHandler:
         if resp[0] & 0x80:
             self.stats.exceptions += 1
         return resp
+
+    def _touches_output(self, owned: bytearray, owned_end: int, address: int, count: int) -> bool:
+        return address < owned_end and 1 in owned[address : address + count]
+
+    def _refuse(self, pdu: bytes, table: str, address: int, count: int) -> bytes:
+        """Exception 2 for a write that touches a program-owned output; nothing is written."""
+        self.stats.refused_writes += 1
+        now = time.monotonic()
+        if now - self._refusal_logged_at >= 10.0:  # a flood of them is one line per 10 s
+            self._refusal_logged_at = now
+            logger.warning(
+                "refused a Modbus write (function code %d) to %s %d..%d: a located output of "
+                "the program (%d refused so far)",
+                pdu[0],
+                table,
+                address,
+                address + count - 1,
+                self.stats.refused_writes,
+            )
+        return _exception(pdu[0], EXC_ILLEGAL_ADDRESS)
 
     # -- reads -------------------------------------------------------------------------------
     def _read_bits(self, pdu: bytes, table: list[Any]) -> bytes:
@@ -187,6 +233,8 @@ class PduHandler:
             return _exception(pdu[0], EXC_ILLEGAL_VALUE)
         if address >= BIT_TABLE_SIZE:
             return _exception(pdu[0], EXC_ILLEGAL_ADDRESS)
+        if self._co_owned[address]:
+            return self._refuse(pdu, "coil", address, 1)
         with self.lock:
             self._co[address] = value == 0xFF00
         return bytes(pdu)
@@ -197,6 +245,8 @@ class PduHandler:
         address, value = _HH.unpack_from(pdu, 1)
         if address >= HOLDING_TABLE_SIZE:
             return _exception(pdu[0], EXC_ILLEGAL_ADDRESS)
+        if self._hr_owned[address]:
+            return self._refuse(pdu, "holding register", address, 1)
         with self.lock:  # write, then read back in the same critical section
             self._hr[address] = value
             back = self._hr[address]
@@ -214,6 +264,8 @@ class PduHandler:
             return _exception(pdu[0], EXC_ILLEGAL_VALUE)
         if address + count > BIT_TABLE_SIZE:
             return _exception(pdu[0], EXC_ILLEGAL_ADDRESS)
+        if self._touches_output(self._co_owned, self._co_owned_end, address, count):
+            return self._refuse(pdu, "coils", address, count)
         bits = _unpack_bits(pdu[6:], count)
         with self.lock:
             self._co[address : address + count] = bits
@@ -231,6 +283,8 @@ class PduHandler:
             return _exception(pdu[0], EXC_ILLEGAL_VALUE)
         if address + count > HOLDING_TABLE_SIZE:
             return _exception(pdu[0], EXC_ILLEGAL_ADDRESS)
+        if self._touches_output(self._hr_owned, self._hr_owned_end, address, count):
+            return self._refuse(pdu, "holding registers", address, count)
         words = struct.unpack_from(f">{count}H", pdu, 6)
         with self.lock:
             self._hr[address : address + count] = words
@@ -242,6 +296,8 @@ class PduHandler:
         address, and_mask, or_mask = _HHH.unpack_from(pdu, 1)
         if address >= HOLDING_TABLE_SIZE:
             return _exception(pdu[0], EXC_ILLEGAL_ADDRESS)
+        if self._hr_owned[address]:
+            return self._refuse(pdu, "holding register", address, 1)
         with self.lock:
             cur = self._hr[address]
             self._hr[address] = (cur & and_mask) | (or_mask & ~and_mask & 0xFFFF)
@@ -261,6 +317,8 @@ class PduHandler:
             return _exception(pdu[0], EXC_ILLEGAL_VALUE)
         if r_addr + r_count > HOLDING_TABLE_SIZE or w_addr + w_count > HOLDING_TABLE_SIZE:
             return _exception(pdu[0], EXC_ILLEGAL_ADDRESS)
+        if self._touches_output(self._hr_owned, self._hr_owned_end, w_addr, w_count):
+            return self._refuse(pdu, "holding registers", w_addr, w_count)  # nor the read
         words = struct.unpack_from(f">{w_count}H", pdu, 10)
         hr = self._hr
         with self.lock:

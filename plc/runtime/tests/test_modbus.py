@@ -135,15 +135,37 @@ def test_inputs_are_read_only_tables(mapped) -> None:
         c.close()
 
 
-def test_output_writes_are_overwritten_by_the_program(mapped) -> None:
+def test_output_writes_are_refused(mapped) -> None:
+    """Located outputs (%QX, %QW) belong to the program: every function code that would write
+    one is answered exception 2 and writes nothing, not even the request's other addresses
+    (OpenPLC accepts them: docs/softplc.md)."""
     rt, server = mapped
+    rt.force("main.in_bit", True)
+    rt.force("main.in_word", 21)
     rt.scan(1)
     c = _client(server)
     try:
-        assert not c.write_register(3, 999).isError()  # %QW3, accepted as OpenPLC does
-        assert c.read_holding_registers(3, count=1).registers == [999]
-        rt.scan(1)  # the program publishes out_word = in_word * 2 = 0
-        assert c.read_holding_registers(3, count=1).registers == [0]
+        before_co = c.read_coils(0, count=24).bits[:24]
+        before_hr = c.read_holding_registers(0, count=12).registers
+        for rr in (
+            c.write_register(3, 999),  # %QW3
+            c.write_registers(2, [7, 7, 7]),  # 2 and 4 unmapped, 3 is %QW3: all refused
+            c.mask_write_register(address=10, and_mask=0, or_mask=0xFFFF),  # %QW10
+            c.readwrite_registers(read_address=0, read_count=1, write_address=3, values=[1]),
+            c.write_coil(5, False),  # %QX0.5
+            c.write_coils(14, [True] * 8),  # 14, 15 unmapped, 16..19 %QX2.0.., 20, 21
+        ):
+            assert rr.isError() and rr.exception_code == 2
+        assert c.read_coils(0, count=24).bits[:24] == before_co
+        assert c.read_holding_registers(0, count=12).registers == before_hr
+        assert server.stats.refused_writes == 6
+        rt.scan(1)  # the program's logic reads its own values
+        assert rt.get("main.out_bit") is True and rt.get("main.out_word") == 42
+        assert rt.get("main.out_bits") == [True, False, False, False]
+        # addresses next to the outputs that no output maps are writable as before
+        assert not c.write_coils(20, [True, True]).isError()
+        assert not c.write_register(4, 5).isError()
+        assert c.read_holding_registers(4, count=1).registers == [5]
     finally:
         c.close()
 
@@ -191,7 +213,9 @@ def _raw(sock: socket.socket, tid: int, pdu: bytes, unit: int = 1) -> bytes:
         (struct.pack(">BHH", 2, 0, 2001), bytes([0x82, 3])),  # discrete inputs above 2000
         (struct.pack(">BHH", 4, 0, 126), bytes([0x84, 3])),  # input registers above 125
         (struct.pack(">BHH", 2, 0, 0), bytes([0x82, 3])),  # count 0
-        (struct.pack(">BHHB", 16, 0, 124, 248) + bytes(248), bytes([0x90, 3])),  # FC16 > 123
+        # FC16 of 124 registers: its 248 data bytes do not fit the longest PDU (253 bytes),
+        # so the count is what is wrong (a longer frame is a framing error: test_framing_*)
+        (struct.pack(">BHHB", 16, 1024, 124, 246) + bytes(246), bytes([0x90, 3])),
         (struct.pack(">BHHB", 16, 0, 2, 3) + bytes(3), bytes([0x90, 3])),  # bad byte count
         (bytes([0x63, 0, 0, 0, 1]), bytes([0xE3, 1])),  # unknown function code
         (struct.pack(">BHH", 5, 0, 0x1234), bytes([0x85, 3])),  # FC5 value not ON/OFF
@@ -235,13 +259,14 @@ def test_pipelined_tcp_requests_are_all_answered_in_order(mapped) -> None:
 
 
 def test_single_writes_mask_and_read_write(mapped) -> None:
-    """FC 5, 6, 15, 22 and 23 reach the variables like FC 16 does."""
+    """FC 5, 6, 15, 22 and 23 reach the variables like FC 16 does (coils no output maps)."""
     rt, server = mapped
     c = _client(server)
     try:
-        assert not c.write_coil(5, True).isError()
-        assert not c.write_coils(16, [False, True, True]).isError()
-        assert c.read_coils(16, count=3).bits[:3] == [False, True, True]
+        assert not c.write_coil(6, True).isError()
+        assert not c.write_coils(24, [False, True, True]).isError()
+        assert c.read_coils(24, count=3).bits[:3] == [False, True, True]
+        assert c.read_coils(6, count=1).bits[0] is True
         assert not c.write_register(1028, 0x00F0).isError()  # %MW4
         # FC22: (current AND and_mask) OR (or_mask AND NOT and_mask)
         assert not c.mask_write_register(address=1028, and_mask=0x00FF, or_mask=0x0F00).isError()
