@@ -43,6 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frame-rate-hz", type=float, default=None, help="default: the unit's")
     ap.add_argument("--speeds", type=float, nargs="*", help="only these speeds (table5, leaves)")
     ap.add_argument("--no-resume", action="store_true", help="run every pass again")
+    ap.add_argument(
+        "--report-only", action="store_true",
+        help="run nothing: the tables of the passes already kept in --out (cells without all "
+        "their passes are marked)",
+    )  # fmt: skip
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
@@ -89,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         results = run_cells(
             cells, args.out, args.config, jobs=args.jobs, resume=not args.no_resume,
-            progress=not args.no_progress,
+            progress=not args.no_progress and not args.report_only,
+            run_missing=not args.report_only,
         )  # fmt: skip
     except KeyboardInterrupt:
         kept = len(list((args.out / "passes").glob("*.json")))
@@ -97,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
               "the same command goes on from there", file=sys.stderr)  # fmt: skip
         return 130
     tracking = []
-    if "tracking" in which:
+    if "tracking" in which and not args.report_only:
         from experiments.tracking import run_point, tracking_points
 
         pts = tracking_points(quick=q)
@@ -109,14 +115,20 @@ def main(argv: list[str] | None = None) -> int:
             )
             tracking.append(run_point(p, args.config, scale=min(scale, 0.5)))
     wall_min = (time.monotonic() - t0) / 60.0
+    how = (
+        "report only: the tables of the passes kept in the output folder"
+        if args.report_only
+        else f"{wall_min:.1f} min wall with {args.jobs} worker processes"
+    )
+    machine = f"{os.cpu_count()} cores ({platform.processor() or platform.machine()})"
+    command = " ".join(argv if argv is not None else sys.argv[1:])
     header = "\n".join(
         [
             "# Experiments (the paper's section 5, on the simulated unit)",
             "",
-            f"Run {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC on {os.cpu_count()} cores "
-            f"({platform.processor() or platform.machine()}), Python {platform.python_version()}, "
-            f"{wall_min:.1f} min wall with {args.jobs} worker processes.",
-            f"Command: `python -m experiments {' '.join(argv if argv is not None else sys.argv[1:])}`",
+            f"Run {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC on {machine}, Python "
+            f"{platform.python_version()}; {how}.",
+            f"Command: `python -m experiments {command}`",
             f"Frames: {frame_rate:g} frames/s per camera at {res} px (camera 1; the unit file's "
             "rate and resolution unless overridden). Passes on virtual time: the same seeds give "
             "the same figures on any machine.",

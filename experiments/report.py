@@ -118,7 +118,7 @@ def table5_markdown(results: Sequence[CellResult], experiment: str = "table5") -
                     and r.cell.params["terrain"] == terrain
                     and float(r.cell.params["speed_mps"]) == v
                 ]
-                if not hit:
+                if not hit or not hit[0].passes:
                     cells.append("-")
                     continue
                 n, total = treated(hit[0])

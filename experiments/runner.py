@@ -139,10 +139,16 @@ def run_cells(
     jobs: int = 2,
     resume: bool = True,
     progress: bool = True,
+    run_missing: bool = True,
 ) -> list[CellResult]:
-    """Run every cell until it is complete; returns the results in the order of ``cells``."""
+    """Run every cell until it is complete; returns the results in the order of ``cells``.
+
+    ``run_missing=False`` runs nothing: each cell holds the passes already kept in
+    ``out_dir/passes`` (the tables of an interrupted or unfinished sweep)."""
     if jobs < 1:
         raise ValueError(f"jobs = {jobs!r}: expected >= 1")
+    if not run_missing and not resume:
+        raise ValueError("run_missing = False needs resume = True (it reads the kept passes)")
     out_dir = Path(out_dir)
     (out_dir / "passes").mkdir(parents=True, exist_ok=True)
     results = [CellResult(c) for c in cells]
@@ -180,6 +186,8 @@ def run_cells(
 
     for i in range(len(results)):
         next_pass(i)
+    if not run_missing:
+        todo.clear()
     ctx = multiprocessing.get_context("spawn")  # no inherited threads or Zenoh state
     running: dict[Future[dict[str, Any]], int] = {}
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)

@@ -105,3 +105,14 @@ def test_one_real_pass_on_virtual_time(tmp_path: Path) -> None:
     # a second run of the sweep takes the pass from its file
     (again,) = run_cells([cell], tmp_path, jobs=1, progress=False)
     assert again.passes == r.passes
+
+
+def test_report_only_runs_nothing_and_marks_what_is_missing(tmp_path: Path) -> None:
+    cells = table5_cells(speeds=(0.2,))
+    results = run_cells(cells, tmp_path, jobs=1, progress=False, run_missing=False)
+    assert [len(r.passes) for r in results] == [0] * len(cells)
+    assert not (tmp_path / "runs").exists()  # no pass was started
+    md = table5_markdown(results)
+    assert "| flat | - |" in md
+    with pytest.raises(ValueError, match="resume"):
+        run_cells(cells, tmp_path, run_missing=False, resume=False)
