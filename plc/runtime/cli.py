@@ -6,6 +6,8 @@ Commands (wherever FILES stands, a directory means every ``.st`` file below it):
     softplc run FILES --scans N [--cycle 10ms] [--dump out.json] [--watchdog 1s]
     softplc serve FILES [--modbus HOST:PORT] [--rtu DEVICE [--baud 115200] [--device-id 1]]
                         [--cycle 10ms] [--clock-offset-us N] [--clock-drift-ppm F] [--watchdog 1s]
+                        [--max-connections 16] [--idle-timeout 60] [--write-high-water 65536]
+                        [--write-low-water 16384] [--input-buffer 4096]
     softplc test DIRS [--junit out.xml] [--max-scans N]
 
 Exit codes: 0 ok, 1 diagnostics, faults or test failures, 2 usage. Diagnostics are printed to
@@ -213,7 +215,17 @@ def serve(rt: Any, server: Any, stop: threading.Event, stats_every_s: float) -> 
         if now >= next_stats:
             st = server.stats
             logger.info(
-                "%s; modbus requests %d, exceptions %d", _stats_text(rt), st.requests, st.exceptions
+                "%s; modbus requests %d, exceptions %d, refused writes %d, framing errors %d, "
+                "connections %d (refused %d, idle-closed %d, paused %d times)",
+                _stats_text(rt),
+                st.requests,
+                st.exceptions,
+                st.refused_writes,
+                st.framing_errors,
+                st.connections,
+                st.refused,
+                st.idle_closed,
+                st.paused,
             )
             next_stats = now + stats_every_s
     stop.set()
@@ -221,8 +233,18 @@ def serve(rt: Any, server: Any, stop: threading.Event, stats_every_s: float) -> 
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    from .modbus_server import ModbusServer
+    from .modbus_server import ModbusServer, TcpLimits
 
+    try:
+        limits = TcpLimits(
+            max_connections=args.max_connections,
+            idle_timeout_s=args.idle_timeout,
+            write_high_water=args.write_high_water,
+            write_low_water=args.write_low_water,
+            input_buffer=args.input_buffer,
+        )
+    except ValueError as exc:
+        raise UsageError(f"Modbus TCP limits: {exc}") from None
     files = expand_paths(args.files)
     host, port = parse_endpoint(args.modbus) if args.modbus else (None, None)
     if args.rtu is None and host is None:
@@ -253,6 +275,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         rtu_device=args.rtu,
         baud=args.baud,
         device_id=args.device_id,
+        limits=limits,
     )
     stopper = _Stopper()
     stopper.install()
@@ -331,6 +354,16 @@ def _positive_float(text: str) -> float:
     return v
 
 
+class _TcpLimitDefaults:
+    """``TcpLimits``' defaults, without importing the server (and pymodbus) for the parser."""
+
+    max_connections = 16
+    idle_timeout_s = 60.0
+    write_high_water = 64 * 1024
+    write_low_water = 16 * 1024
+    input_buffer = 4096
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         raise UsageError(message)
@@ -382,6 +415,44 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_float,
         default=DEFAULT_STATS_EVERY_S,
         help="seconds between cycle statistics log lines (default 10)",
+    )
+    lim = _TcpLimitDefaults  # test_modbus_limits checks they are TcpLimits'
+    s.add_argument(
+        "--max-connections",
+        type=int,
+        default=lim.max_connections,
+        help=f"Modbus TCP connections served at once; more are closed at once "
+        f"(default {lim.max_connections})",
+    )
+    s.add_argument(
+        "--idle-timeout",
+        type=float,
+        default=lim.idle_timeout_s,
+        metavar="SECONDS",
+        help=f"close a TCP connection with no request for this long; 0 never "
+        f"(default {lim.idle_timeout_s:g})",
+    )
+    s.add_argument(
+        "--write-high-water",
+        type=int,
+        default=lim.write_high_water,
+        metavar="BYTES",
+        help="stop reading a TCP connection whose unread replies exceed this "
+        f"(default {lim.write_high_water})",
+    )
+    s.add_argument(
+        "--write-low-water",
+        type=int,
+        default=lim.write_low_water,
+        metavar="BYTES",
+        help=f"read it again below this (default {lim.write_low_water})",
+    )
+    s.add_argument(
+        "--input-buffer",
+        type=int,
+        default=lim.input_buffer,
+        metavar="BYTES",
+        help=f"request bytes buffered per TCP connection, >= 260 (default {lim.input_buffer})",
     )
     clock_opts(s)
     s.set_defaults(func=cmd_serve)
