@@ -147,6 +147,10 @@ def load_registers(sources: Sequence[Path] = DEFAULT_SOURCES) -> list[Register]:
     return registers_of(rt.located, declaration_comments(sources))
 
 
+# What a Modbus write to a located variable does, by area letter (see render's text)
+_WRITE_RULE = {"I": "no (input)", "Q": "refused (program's output)", "M": "yes (memory)"}
+
+
 def _md_table(rows: list[list[str]], header: list[str]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows]
@@ -174,6 +178,20 @@ def render(regs: Sequence[Register], sources: Sequence[Path] = DEFAULT_SOURCES) 
         "register n, `%QW n` holding n, `%MW n` holding 1024+n, `%MD n` holding 2048+2n, "
         "`%ML n` holding 4096+4n. DINT/UDINT/DWORD take 2 registers and LINT 4, high word first.",
         "",
+        "**Who writes what** (column *Modbus write*): outputs belong to the program. A located "
+        "output (`%QX`, `%QW`) is written by the program alone: the soft PLC answers a Modbus "
+        "write that touches one of its addresses (FC 5, 6, 15, 16, 22, or the write of FC 23) "
+        "with exception 2 (illegal data address) and writes nothing, so neither the program's "
+        "logic (the on-time guard reads the valves back) nor a reader between two scans sees a "
+        "client's value. The PC's side is memory (`%MW`, `%MD`): the gateway writes it, the "
+        "program reads it. Status kept in memory (`%MD`, `%ML`: counters, clocks) is memory too: "
+        "a write is accepted and the program's next scan overwrites it; no decision of the "
+        "program reads it back. Inputs (`%IX`) cannot be written over Modbus. OpenPLC v3 accepts "
+        "the write: its Modbus server writes the located variable itself "
+        "(`webserver/core/modbus.cpp`, `*bool_output[..] = value`), the program reads that "
+        "value until it assigns the output again, and a reader sees it until the next scan "
+        '(docs/softplc.md, "Outputs belong to the program").',
+        "",
     ]
     for table in TABLE_ORDER:
         rows = []
@@ -182,10 +200,12 @@ def render(regs: Sequence[Register], sources: Sequence[Path] = DEFAULT_SOURCES) 
                 continue
             span = str(r.first) if r.last == r.first else f"{r.first}..{r.last}"
             typ = r.type_name if r.count == 1 else f"ARRAY[0..{r.count - 1}] OF {r.type_name}"
-            rows.append([f"`{r.name}`", r.location, typ, span, r.comment])
+            write = _WRITE_RULE[r.location[1]]
+            rows.append([f"`{r.name}`", r.location, typ, span, write, r.comment])
         if rows:
             out += [f"## {table.capitalize()}s", ""]
-            out += _md_table(rows, ["name", "ST", "type", "Modbus address", "comment"])
+            header = ["name", "ST", "type", "Modbus address", "Modbus write", "comment"]
+            out += _md_table(rows, header)
             out.append("")
     out += _mailbox_section(regs)
     for enum in ENUMS:
