@@ -26,9 +26,14 @@ UPDATE is published; when an object is dropped its target is CANCELled.
 
 Tool choice (paper section 3): weeds with an area of at least ``spray_min_area_mm2`` are sprayed,
 smaller ones stamped by the cylinder rank whose lane is nearer the weed (the rear rank is offset
-by half a pitch), or by the other rank when that cylinder is busy at that time. The rank is chosen
-again on every re-plan while there is lead time for it (a switch is CANCEL + ADD), so that the
-choice follows the best current estimate, not the first one.
+by half a pitch), or by the other rank when that cylinder is busy at that time, but only when
+that rank's lane centre is within its bolt radius + ``reach_margin_mm`` of the weed ("no tool
+free" otherwise: no shot beside the weed). The rank is chosen again on every re-plan while there
+is lead time for it (a switch is CANCEL + ADD), so that the choice follows the best current
+estimate, not the first one.
+
+The yaw rate is extrapolated while the vehicle travels ``yaw_horizon_mm`` (then the heading is
+held): the steering wobble is a function of the distance driven, not of time.
 
 Crop protection: a shot damages a crop when its footprint (the bolt's disk dragged over the ground
 while it is down, or the spray spot's streak) comes within ``[tool_choice] crop_heart_radius_mm``
@@ -61,6 +66,7 @@ _NEWTON_TOL_MM = 1e-7
 _NEWTON_STEPS = 30
 _FOOTPRINT_STEP_MM = 1.0  # sampling of a footprint's streak on the ground
 _BUSY = "both cylinder ranks busy at that time"
+_OUT_OF_REACH = "no tool free"
 
 #: The kinds of :class:`ControlDecision`.
 DECISION_KINDS = (
@@ -148,8 +154,9 @@ class ControlDecision:
     kind : str
         One of :data:`DECISION_KINDS`: ``"planned"`` (a target is published), ``"withheld_crop"``
         (every tool's footprint would come near a crop's centre), ``"no_tool"`` (both cylinders
-        busy, or the weed never reaches the tools), ``"late"`` (the fire time is nearer than
-        ``min_lead_ms``), ``"standstill"``, ``"cancelled_no_tool"`` and ``"cancelled_crop"``
+        busy, the only free cylinder's lane farther than its bolt radius + ``reach_margin_mm``
+        from the weed: "no tool free", or the weed never reaches the tools), ``"late"`` (the
+        fire time is nearer than ``min_lead_ms``), ``"standstill"``, ``"cancelled_no_tool"`` and ``"cancelled_crop"``
         (a published target was cancelled because its re-plan found no usable tool, or a crop).
     t_ns : int
         PC monotonic time of the decision.
@@ -332,6 +339,7 @@ class _Option:
     crop_clearance_mm: float  # nearest crop centre to the footprint's edge (inf: none near)
     safe: bool
     busy: bool = False
+    reaches: bool = True  # the lane centre is within bolt radius + reach margin of the weed
 
 
 @dataclass
@@ -345,6 +353,7 @@ class ControlCounters:
     sprays_stamped: int = 0  # large weeds stamped because the spray would reach a crop
     standstill: int = 0
     rank_switches: int = 0  # stamps moved to the other cylinder rank (CANCEL + ADD)
+    out_of_reach: int = 0  # weeds whose only free cylinder lane could not reach them
     by_list: dict[str, int] = field(default_factory=dict)
 
 
@@ -434,10 +443,18 @@ class PredictiveController:
         # m/s == mm/ms; ns = mm / (mm/ms) * 1e6
         return (x_mm - x_tool_mm) / vx_mps * _NS_PER_MS
 
+    def _horizon_ms(self, v: Velocity) -> float | None:
+        """How long the turn is extrapolated: ``[tracker.control] yaw_horizon_mm`` of travel at
+        ``v.vx_mps``, ms (None: throughout)."""
+        h_mm = self.control.yaw_horizon_mm
+        if h_mm is None:
+            return None
+        return h_mm / v.vx_mps if v.vx_mps > 0 else 0.0
+
     def _hit(self, w: WeedState, v: Velocity, x_tool_mm: float) -> tuple[int, float] | None:
         """(time the object is under ``x_tool_mm``, its lateral position then), or None when it
         never gets there."""
-        h = self.control.yaw_rate_horizon_ms
+        h = self._horizon_ms(v)
         dt_ms = time_to_tool_ms(w.x_mm, w.y_mm, v, x_tool_mm, h)
         if dt_ms is None:
             return None
@@ -451,6 +468,9 @@ class PredictiveController:
             if start_ns < p.busy_until_ns and p.t_fire_ns < end_ns:
                 return True
         return False
+
+    def _reaches(self, o: _Option) -> bool:
+        return o.offset_mm <= o.rank.radius_mm + self.control.reach_margin_mm
 
     def _plan_stamp(self, rank: _Rank, w: WeedState, v: Velocity) -> _Planned | None:
         hit = self._hit(w, v, rank.x_mm)
@@ -519,7 +539,7 @@ class PredictiveController:
         dt_ms = (p.t_hit_ns - w.t_ns) / _NS_PER_MS
         best = math.inf
         for c in near:
-            cx, cy = ground_point_after(c.x_mm, c.y_mm, v, dt_ms, self.control.yaw_rate_horizon_ms)
+            cx, cy = ground_point_after(c.x_mm, c.y_mm, v, dt_ms, self._horizon_ms(v))
             d = min(_segment_distance(cx, cy, a, b) for a, b in zip(path, path[1:], strict=False))
             best = min(best, d - rank.radius_mm)
         return best
@@ -547,6 +567,7 @@ class PredictiveController:
             if o is not None:
                 p = o.plan
                 o.busy = self._busy(rank, p.lane, p.t_fire_ns, p.busy_until_ns, w.object_id)
+                o.reaches = self._reaches(o)
                 opts.append(o)
         return sorted(opts, key=lambda o: o.offset_mm)
 
@@ -591,11 +612,23 @@ class PredictiveController:
         opts = self._stamp_options(w, v, crops)
         if not opts:
             return None, "no_tool", "the weed does not reach the cylinders"
-        usable = [o for o in opts if o.safe and not o.busy and in_time(o)]
+        free = [o for o in opts if o.safe and not o.busy and in_time(o)]
+        usable = [o for o in free if o.reaches]
         if not usable:
             if not any(o.safe for o in opts):
                 what = "the spray and the bolts" if spray_near_crop else "the bolts"
                 return None, "withheld_crop", f"{what} would come near a crop's centre"
+            if free:  # a free cylinder, but its lane is beside the weed: no shot on nothing
+                o = free[0]
+                reach = o.rank.radius_mm + self.control.reach_margin_mm
+                return (
+                    None,
+                    "no_tool",
+                    (
+                        f"{_OUT_OF_REACH}: the free {o.rank.name.value} lane is "
+                        f"{o.offset_mm:.1f} mm from the weed (reach {reach:.1f} mm)"
+                    ),
+                )
             if all(o.busy for o in opts if o.safe):
                 return None, "no_tool", _BUSY
             return None, "no_tool", "the usable cylinder rank is too late for a new target"
@@ -710,6 +743,8 @@ class PredictiveController:
             if near_crop and self._count("protected", oid):
                 logger.info("object %d: not treated: %s", oid, detail)
             if detail == _BUSY and self._count("busy", oid):
+                logger.info("object %d: not treated: %s", oid, detail)
+            if detail.startswith(_OUT_OF_REACH) and self._count("out_of_reach", oid):
                 logger.info("object %d: not treated: %s", oid, detail)
             if prev is None:
                 self._decide(oid, kind, now_ns, crop_distance_mm=crop_mm, detail=detail)

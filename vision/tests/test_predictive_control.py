@@ -72,23 +72,55 @@ def test_lane_from_lateral_position_and_drift(cfg) -> None:
 
 def test_rear_rank_when_front_cylinder_busy(cfg) -> None:
     pc = PredictiveController(cfg)
-    [a] = pc.plan(small(1, 0, -400.0), Velocity(0.2), now_ns=0)
+    # y = 10 mm: front lane 4 (y = 0) is 10 mm off, rear lane 3 (y = 22.2) 12.2 mm: both within
+    # the reach of bolt radius 5 + reach margin 10 = 15 mm
+    [a] = pc.plan(small(1, 0, -400.0, y=10.0), Velocity(0.2), now_ns=0)
     # 5 mm behind: fires 25 ms later, but the front cylinder is busy 8+40+40 = 88 ms.
-    [b] = pc.plan(small(2, 0, -405.0), Velocity(0.2), now_ns=0)
-    assert a.list == TargetList.FRONT_STAMP
+    [b] = pc.plan(small(2, 0, -405.0, y=10.0), Velocity(0.2), now_ns=0)
+    assert a.list == TargetList.FRONT_STAMP and a.lane == 4
     assert b.list == TargetList.REAR_STAMP
-    # rear: 645 mm / 0.2 = 3225 ms - 48 ms; y = 0 -> (155.56 - 0) / 44.44 = 3.5004 -> lane 4
+    # rear: 645 mm / 0.2 = 3225 ms - 48 ms; y = 10 -> (155.56 - 10) / 44.44 = 3.275 -> lane 3
     assert b.t_fire_ns == 3225 * MS - 48 * MS
-    assert b.lane == 4
+    assert b.lane == 3
     # 30 mm behind (150 ms later): the front cylinder is free again.
-    [c] = pc.plan(small(3, 0, -430.0), Velocity(0.2), now_ns=0)
+    [c] = pc.plan(small(3, 0, -430.0, y=10.0), Velocity(0.2), now_ns=0)
     assert c.list == TargetList.FRONT_STAMP
     # A weed in another lane at the same time also uses the front rank.
     [d] = pc.plan(small(4, 0, -400.0, y=100.0), Velocity(0.2), now_ns=0)
     assert d.list == TargetList.FRONT_STAMP and d.lane != a.lane
     # Both ranks busy: no target, counted.
-    [e] = pc.plan(small(5, 0, -406.0), Velocity(0.2), now_ns=0) or [None]
+    [e] = pc.plan(small(5, 0, -406.0, y=10.0), Velocity(0.2), now_ns=0) or [None]
     assert e is None and pc.counters.busy == 1
+    assert pc.decision_of(5) == ControlDecision(
+        "no_tool", 0, detail="both cylinder ranks busy at that time"
+    )
+
+
+def test_no_tool_free_when_the_only_free_lane_cannot_reach_the_weed(cfg) -> None:
+    """The front cylinder of lane 4 (y = 0) is busy; a weed at y = 0 just behind the first is
+    22.2 mm from the nearest rear lane (y = -22.2 or 22.2): beyond the bolt radius 5 + reach
+    margin 10 mm, so it is not fired at (a shot beside the weed) but decided ``no_tool``."""
+    pc = PredictiveController(cfg)
+    [a] = pc.plan(small(1, 0, -400.0), Velocity(0.2), now_ns=0)
+    assert a.list == TargetList.FRONT_STAMP and a.lane == 4
+    assert pc.plan(small(2, 0, -405.0), Velocity(0.2), now_ns=0) == []
+    d = pc.decision_of(2)
+    assert d is not None and d.kind == "no_tool" and d.target_id is None
+    assert "no tool free" in d.detail and "22.2 mm" in d.detail and "reach 15.0 mm" in d.detail
+    assert pc.counters.out_of_reach == 1 and pc.counters.busy == 0
+    # the reach margin is a [tracker.control] key: 20 mm lets the rear rank take it again
+    wide = PredictiveController(cfg, ControlSection(reach_margin_mm=20.0))
+    wide.plan(small(1, 0, -400.0), Velocity(0.2), now_ns=0)
+    [b] = wide.plan(small(2, 0, -405.0), Velocity(0.2), now_ns=0)
+    assert b.list == TargetList.REAR_STAMP
+    # a published rear target whose re-plan finds its weed out of reach is cancelled, not fired
+    # beside it: weed 3 at y = 12 (rear lane 3 at 22.2 is 10.2 mm off) while the front lane 4
+    # is busy with weed 1; it then drifts to y = 2 (rear 20.2 mm off, front still busy)
+    [r] = pc.plan(small(3, 0, -405.0, y=12.0), Velocity(0.2), now_ns=0)
+    assert r.list == TargetList.REAR_STAMP
+    [x] = pc.plan(small(3, 1 * S, -605.0, y=2.0), Velocity(0.2), now_ns=1 * S)
+    assert x.action == Action.CANCEL and x.id == r.id
+    assert pc.decision_of(3).kind == "cancelled_no_tool"  # type: ignore[union-attr]
 
 
 def test_spray_large_weed_centred_over_its_length(cfg) -> None:
@@ -333,7 +365,7 @@ def test_eq8_with_yaw_hits_a_constant_rate_turn(cfg, yaw_rate: float) -> None:
     is off by tens of mm."""
     v = Velocity(0.25, 0.004, yaw_rate)
     w = small(1, 0, -150.0, y=30.0)
-    pc = PredictiveController(cfg, ControlSection(yaw_rate_horizon_ms=None))  # the exact turn
+    pc = PredictiveController(cfg, ControlSection(yaw_horizon_mm=None))  # the exact turn
     [m] = pc.plan(w, v, now_ns=0)
     t_true, y_true = _turn_truth(w.x_mm, w.y_mm, v, m.x_mm)
     t_hit_ms = (m.t_fire_ns + 48 * MS) / MS
@@ -379,11 +411,21 @@ def test_yaw_rate_horizon_holds_the_turn_then_the_heading(cfg) -> None:
     assert time_to_tool_ms(x0, y0, v, -1000.0, 1e6) == pytest.approx(
         time_to_tool_ms(x0, y0, v, -1000.0)
     )
-    # the controller takes it from [tracker.control]
+    # the controller takes it from [tracker.control] as travel: 125 mm at 0.25 m/s is 500 ms
     w = small(1, 0, x0, y=y0)
-    [m] = PredictiveController(cfg, ControlSection(yaw_rate_horizon_ms=500.0)).plan(w, v, 0)
+    [m] = PredictiveController(cfg, ControlSection(yaw_horizon_mm=125.0)).plan(w, v, 0)
     _, y_front = ground_point_after(x0, y0, v, time_to_tool_ms(x0, y0, v, -1000.0, 500.0), 500.0)  # type: ignore[arg-type]
     assert m.y_mm == pytest.approx(y_front)
+    # ... and 250 ms at 0.5 m/s
+    fast = Velocity(0.5, 0.0, 0.05)
+    [f] = PredictiveController(cfg, ControlSection(yaw_horizon_mm=125.0)).plan(w, fast, 0)
+    dt_fast = time_to_tool_ms(x0, y0, fast, -1000.0, 250.0)
+    assert dt_fast is not None
+    assert f.y_mm == pytest.approx(ground_point_after(x0, y0, fast, dt_fast, 250.0)[1])
+    assert f.y_mm != pytest.approx(ground_point_after(x0, y0, fast, dt_fast, 500.0)[1])
+    # the horizon in ms is gone from the unit file's table (a stale key is an error, not ignored)
+    with pytest.raises(ValidationError, match="yaw_rate_horizon_ms"):
+        ControlSection(yaw_rate_horizon_ms=500.0)  # type: ignore[call-arg]
     with pytest.raises(ValueError, match="yaw_rate_horizon_ms"):
         ground_point_after(x0, y0, v, 10.0, yaw_rate_horizon_ms=-1.0)
 

@@ -63,13 +63,21 @@ class ControlSection(_Strict):
         "published stamp to the other cylinder rank (CANCEL + ADD) when that rank's lane is more "
         "than this nearer the weed",
     )
-    yaw_rate_horizon_ms: float | None = Field(
-        default=500.0,
+    yaw_horizon_mm: float | None = Field(
+        default=100.0,
         ge=0,
-        description="the turn is extrapolated this long at the tracker's yaw rate, then the "
-        "heading is held (steering reverses within seconds: on rough simulated passes 500 ms beat "
-        "both no yaw term and a rate held to the tool, see docs/tracking.md); None: Eq. 8 holds "
-        "the yaw rate over the whole prediction (exact for a constant-rate turn)",
+        description="the turn is extrapolated at the tracker's yaw rate while the vehicle travels "
+        "this far (mm; at v_x that is yaw_horizon_mm / v_x ms), then the heading is held: "
+        "steering reverses within a second or two, and the best horizon measured was ~100 mm of "
+        "travel at both 0.2 and 1.0 m/s (docs/tracking.md); None: Eq. 8 holds the yaw rate over "
+        "the whole prediction (exact for a constant-rate turn)",
+    )
+    reach_margin_mm: float = Field(
+        default=10.0,
+        ge=0,
+        description="a cylinder is fired at a weed only when its lane centre is within the bolt "
+        "radius + this of the predicted weed position; the only free lane farther off gives the "
+        "decision no_tool instead of a shot beside the weed (the scorer's tolerance is 10 mm)",
     )
     crop_margin_mm: float = Field(
         default=10.0,
