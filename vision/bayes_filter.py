@@ -154,9 +154,10 @@ class BayesFilter:
             belief.n_crop_labels += 1
 
     def posterior(self, n_weed_labels: int, n_crop_labels: int) -> float:
-        """P(weed | labels) for a label count (the order does not matter in naive Bayes)."""
+        """P(weed | labels) for a label count (the order does not matter in naive Bayes). Starts
+        from :meth:`new_belief`, the one place the prior's log-odds is computed."""
         lo = (
-            math.log(self.prior_weed / (1.0 - self.prior_weed))
+            self.new_belief().log_odds_weed
             + n_weed_labels * self._step[WEED]
             + n_crop_labels * self._step[CROP]
         )

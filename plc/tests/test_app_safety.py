@@ -111,6 +111,27 @@ def test_nozzle_max_on_time(auto: AppPlc) -> None:
     auto.rt.unforce("NozzleValve[2]")
 
 
+def test_nozzle_0_gets_the_nozzle_limit(auto: AppPlc) -> None:
+    # nozzle 0 is valve 18, the first after the 18 cylinders: a legal spray of SprayMaxMs (250 ms,
+    # above the cylinders' 200 ms limit) on it runs to its end without tripping SAFE
+    now = auto.clock_us()
+    assert auto.transact([add(SPRAY, 1, now + 10_000, 0, 250)]) == [ACCEPTED]
+    auto.scan_until(lambda: auto.nozzles()[0], 50)
+    on_at = auto.clock_us()
+    auto.scan_until(lambda: not auto.nozzles()[0], 400)
+    assert auto.clock_us() - on_at == 250_000
+    assert auto.mode() == MODE_AUTO and auto.fault() == F_NONE
+    assert auto.counters(SPRAY)["fired"] == 1
+    # and a nozzle 0 held open trips at the nozzle limit, not the cylinders' (a few scans off
+    # first: the guard restarts the on-time only once it has read the valve off)
+    auto.scan(3)
+    start = auto.clock_us()
+    auto.rt.force("NozzleValve[0]", True)
+    auto.scan_until(lambda: auto.fault() == F_MAX_ON, 400)
+    assert auto.clock_us() - start == NOZZLE_MAX_ON_US
+    auto.rt.unforce("NozzleValve[0]")
+
+
 def test_heartbeat_watchdog(auto: AppPlc) -> None:
     _pending_with_nozzle_on(auto)
     auto.beat()

@@ -314,3 +314,45 @@ def test_counter_increments_in_loops_still_wrap_when_they_can() -> None:
     assert rt.get("main.a") == 128
     assert rt.get("main.b") == 32700 + 128 - 65536  # INT wraps
     assert rt.get("main.c") == 128 - 256  # SINT: 0 + 64 * 2 = 128 wraps to -128
+
+
+@pytest.mark.parametrize(
+    ("t", "lo", "hi"),
+    [
+        ("SINT", -128, 127),
+        ("INT", -32768, 32767),
+        ("DINT", -(1 << 31), (1 << 31) - 1),
+        ("USINT", 0, 255),
+        ("UINT", 0, 65535),
+        ("UDINT", 0, (1 << 32) - 1),
+    ],
+)
+def test_constant_increment_fast_path_at_the_exact_type_edges(t: str, lo: int, hi: int) -> None:
+    # x + c / x - c with a constant c take the compiler's one-sided range test: a sum landing
+    # exactly on the maximum (or a difference exactly on the minimum) is in range and must not
+    # wrap; one past it wraps once, as IEC two's complement arithmetic does
+    signed = lo < 0
+    rt = run(
+        f"a : {t} := {hi - 1}; b : {t} := {lo + 1}; "
+        f"at_hi, past_hi, at_lo, past_lo, neg_at_hi, neg_at_lo : {t};",
+        "at_hi := a + 1; past_hi := a + 2; at_lo := b - 1; past_lo := b - 2; "
+        + ("neg_at_hi := a - (-1); neg_at_lo := b + (-1);" if signed else ""),
+    )
+    assert rt.get("main.at_hi") == hi
+    assert rt.get("main.past_hi") == lo
+    assert rt.get("main.at_lo") == lo
+    assert rt.get("main.past_lo") == hi
+    if signed:  # a negative constant: the other one-sided test
+        assert rt.get("main.neg_at_hi") == hi
+        assert rt.get("main.neg_at_lo") == lo
+
+
+def test_bounded_loop_increments_at_the_exact_type_edge() -> None:
+    # the wrap test is dropped where start + trips * increments fits: exactly INT's maximum fits
+    # (no wrap), one more does not (it must still wrap)
+    rt = run(
+        "i : INT; a : INT; b : INT;",
+        "a := 32767 - 128; b := 32767 - 127; FOR i := 1 TO 64 DO a := a + 2; b := b + 2; END_FOR;",
+    )
+    assert rt.get("main.a") == 32767
+    assert rt.get("main.b") == -32768

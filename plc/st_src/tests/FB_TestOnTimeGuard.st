@@ -4,6 +4,8 @@ VAR
     Guard : FB_OnTimeGuard;
     Valve : T_ActuatorBits;
     Ok : BOOL;
+    NozzleGuard : FB_OnTimeGuard;   (* fresh instances: the tests above leave valves on *)
+    Bits : T_ActuatorBits;
 END_VAR
 IF TEST('CylinderLimit') THEN
     Valve[4] := TRUE;
@@ -32,6 +34,27 @@ IF TEST('NozzleLimitAndRestart') THEN
     Ok := AssertFalse(Condition := Guard.Tripped, Message := 'the on time restarts after an off');
     Guard(Valve := Valve, NowUs := 1570000, PublishedUs := 1569999, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
     Ok := AssertTrue(Condition := Guard.Tripped, Message := 'nozzle tripped at its limit');
+    TEST_FINISHED();
+END_IF;
+IF TEST('FirstNozzleGetsTheNozzleLimit') THEN
+    (* valve 18 is nozzle 0: a legal 250 ms spray must not trip at the cylinders' 200 ms; valve 17
+       (the last cylinder) trips at 200 ms *)
+    Bits[17] := TRUE;
+    Bits[18] := TRUE;
+    NozzleGuard(Valve := Bits, NowUs := 0, PublishedUs := 0, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
+    NozzleGuard(Valve := Bits, NowUs := 200000, PublishedUs := 199000, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
+    Ok := AssertTrue(Condition := NozzleGuard.Tripped, Message := 'last cylinder tripped at the cylinder limit');
+    Ok := AssertEquals_INT(Expected := 17, Actual := NozzleGuard.TrippedIndex, Message := 'the cylinder is named');
+    Ok := AssertFalse(Condition := Bits[17], Message := 'cylinder switched off');
+    Ok := AssertTrue(Condition := Bits[18], Message := 'nozzle 0 left on at 200 ms');
+    NozzleGuard(Valve := Bits, NowUs := 250000, PublishedUs := 249000, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
+    Ok := AssertFalse(Condition := NozzleGuard.Tripped, Message := 'nozzle 0 at 250 ms: no trip');
+    Ok := AssertTrue(Condition := Bits[18], Message := 'nozzle 0 still on at 250 ms');
+    NozzleGuard(Valve := Bits, NowUs := 299999, PublishedUs := 299000, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
+    Ok := AssertFalse(Condition := NozzleGuard.Tripped, Message := 'nozzle 0 below its limit');
+    NozzleGuard(Valve := Bits, NowUs := 300000, PublishedUs := 299999, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
+    Ok := AssertTrue(Condition := NozzleGuard.Tripped, Message := 'nozzle 0 tripped at the nozzle limit');
+    Ok := AssertEquals_INT(Expected := 18, Actual := NozzleGuard.TrippedIndex, Message := 'nozzle 0 is named');
     TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK

@@ -162,6 +162,12 @@ IF TEST('RecentRingWraps') THEN
     Ok := AssertTrue(Condition := F_RecentContains(Lists := Lists, ListIndex := 0, Id := 1128, RingSize := 128), Message := 'newest remembered');
     Ok := AssertTrue(Condition := F_RecentContains(Lists := Lists, ListIndex := 0, Id := 1001, RingSize := 128), Message := '128th newest remembered');
     Ok := AssertFalse(Condition := F_RecentContains(Lists := Lists, ListIndex := 0, Id := 1000, RingSize := 128), Message := 'oldest overwritten');
+    (* 1127 sits in the ring's last slot (Recent[127]): a search that stops one short forgets it *)
+    Ok := AssertEquals_UDINT(Expected := 1127, Actual := Lists[0].Recent[127], Message := 'last slot holds 1127');
+    Ok := AssertTrue(Condition := F_RecentContains(Lists := Lists, ListIndex := 0, Id := 1127, RingSize := 128), Message := 'id in the last slot remembered');
+    Res := F_TestApply(Lists := Lists, Banks := Banks, Op := MBX_ADD, Id := 1127, FireUs := 500000, Lane := 0, DurationMs := 0, NowUs := 0, LeadUs := 0, IsSpray := FALSE);
+    Ok := AssertTrue(Condition := Res = TR_DUPLICATE, Message := 're-added id from the last slot is DUPLICATE, never a second shot');
+    Ok := AssertEquals_INT(Expected := 0, Actual := Lists[0].PendingCount, Message := 'nothing pending after the re-add');
     TEST_FINISHED();
 END_IF;
 IF TEST('OutcomeFired') THEN
