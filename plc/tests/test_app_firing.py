@@ -107,6 +107,20 @@ def test_retried_batch_is_applied_once_and_never_fires_twice(auto: AppPlc) -> No
     assert auto.counters(FRONT)["fired"] == 1
 
 
+def test_sequence_0_is_an_empty_mailbox_never_applied(auto: AppPlc) -> None:
+    # after a batch, a request with sequence 0 (even with records in it) is not applied: the
+    # results keep the last batch, nothing is added
+    now = auto.clock_us()
+    seq = auto.send([add(FRONT, 8, now + 500_000, 1)])
+    auto.scan(1)
+    assert auto.read("MbxResult")[:3] == [seq, 1, ACCEPTED]
+    auto.send([add(FRONT, 9, now + 600_000, 2)], sequence=0)
+    auto.scan(2)
+    assert auto.read("MbxResult")[:3] == [seq, 1, ACCEPTED]
+    assert auto.pending()[FRONT] == 1
+    assert auto.counters(FRONT)["accepted"] == 1
+
+
 def test_add_of_a_pending_id(auto: AppPlc) -> None:
     now = auto.clock_us()
     assert auto.transact([add(SPRAY, 9, now + 500_000, 4, 30)]) == [ACCEPTED]

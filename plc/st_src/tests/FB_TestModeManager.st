@@ -4,6 +4,7 @@ VAR
     Mm : FB_ModeManager;
     Mm3 : FB_ModeManager;
     Mm4 : FB_ModeManager;
+    Mm5 : FB_ModeManager;
     Ok : BOOL;
 END_VAR
 IF TEST('StartsSafeAndEntersAuto') THEN
@@ -23,7 +24,7 @@ IF TEST('FaultLatchAndAck') THEN
     Ok := AssertTrue(Condition := Mm.EnteredSafe, Message := 'entered SAFE this scan');
     Ok := AssertTrue(Condition := Mm.Fault = FLT_CLOCK_SYNC, Message := 'fault latched');
     Ok := AssertEquals_LINT(Expected := 4000, Actual := Mm.LastFaultUs, Message := 'when');
-    Mm(CommandWord := 2, EStopOk := FALSE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := FALSE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 5000);
+    Mm(CommandWord := 2, EStopOk := FALSE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := FALSE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 3000);
     Ok := AssertTrue(Condition := Mm.Fault = FLT_CLOCK_SYNC, Message := 'first cause kept');
     Mm(CommandWord := 3, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := FALSE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 6000);
     Ok := AssertTrue(Condition := Mm.Fault = FLT_CLOCK_SYNC, Message := 'ack refused while the cause persists');
@@ -53,6 +54,18 @@ IF TEST('GuardTripsInAnyMode') THEN
     Ok := AssertTrue(Condition := Mm4.Fault = FLT_NONE, Message := 'conditions alone latch nothing in SAFE');
     Mm4(CommandWord := 0, EStopOk := FALSE, MachineEnable := FALSE, HeartbeatOk := FALSE, ClockSyncOk := FALSE, MaxOnTrip := TRUE, SensorFault := FALSE, NowUs := 1000);
     Ok := AssertTrue(Condition := Mm4.Fault = FLT_MAX_ON_TIME, Message := 'max on-time latched in SAFE');
+    TEST_FINISHED();
+END_IF;
+IF TEST('AckRefusedInTheScanTheGuardStillTrips') THEN
+    (* the acknowledge itself is refused in a scan the guard still trips (not cleared for that
+       scan and latched again by the next one: FaultCount counts one fault) *)
+    Mm5(CommandWord := 0, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := TRUE, SensorFault := FALSE, NowUs := 0);
+    Mm5(CommandWord := 1, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := TRUE, SensorFault := FALSE, NowUs := 1000);
+    Ok := AssertTrue(Condition := Mm5.Fault = FLT_MAX_ON_TIME, Message := 'ack refused while the guard trips');
+    Ok := AssertEquals_DINT(Expected := 1, Actual := Mm5.FaultCount, Message := 'one fault counted');
+    Mm5(CommandWord := 0, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 2000);
+    Mm5(CommandWord := 1, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 3000);
+    Ok := AssertTrue(Condition := Mm5.Fault = FLT_NONE, Message := 'ack clears once the guard is quiet');
     TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK
