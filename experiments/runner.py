@@ -108,6 +108,11 @@ def run_pass(spec: PassSpec, config_path: str | None, out_dir: Path) -> dict[str
     }
 
 
+def _virtual_s(spec: PassSpec) -> float:
+    """Roughly how long a pass lasts on the virtual clock, s (what its cost grows with)."""
+    return spec.distance_m / max(spec.speed_mps, 1e-3)
+
+
 def _worker(spec: PassSpec, config_path: str | None, out_root: str) -> dict[str, Any]:
     out = Path(out_root) / "runs" / spec.key()
     out.mkdir(parents=True, exist_ok=True)
@@ -194,6 +199,9 @@ def run_cells(
     try:
         while todo or running:
             while todo and len(running) < jobs:
+                # longest pass first (virtual seconds ~ distance / speed): the sweep ends
+                # sooner than in table order, where the slowest passes can come last
+                todo.sort(key=lambda t: -_virtual_s(t[1]))
                 i, spec = todo.pop(0)
                 fut = pool.submit(_worker, spec, config_path, str(out_dir))
                 running[fut] = i
