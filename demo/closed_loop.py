@@ -426,8 +426,14 @@ def finish_pass(
 
     out = Path(opts.out_dir)
     scenario = world.scenario
+    # treated = a streak covers the weed's stem (sim.scoring.CENTRE_RULES; docs/simulator.md)
     report = score(
-        world, transitions, tolerance_mm=opts.tolerance_mm, trace=trace, fates=fates.by_target()
+        world,
+        transitions,
+        tolerance_mm=opts.tolerance_mm,
+        centre="stem",
+        trace=trace,
+        fates=fates.by_target(),
     )
     cam = CameraModel.from_config(cfg.detection_camera).scaled(scenario.scale)
     paths = write_report(report, out)

@@ -3,8 +3,12 @@
 A weed is *treated* when a bolt's contact streak or a spray spot's streak covers its centre
 within ``tolerance_mm`` (distance from the centre to the streak's centre line at most the
 bolt/spot radius plus the tolerance); a crop so covered is *damaged*. The centre of a plant is
-the centroid of its top-view area (what a detector reports), or its stem with
-``centre="stem"``.
+the centroid of its top-view area, or its stem with ``centre="stem"`` (the rule the closed
+loop's reports use, ``demo.closed_loop.finish_pass``: a stamp kills a weed when it lands on the
+stem, where the plant grows from, not on a leaf; the paper's detection gives the stem and both
+tools aim at it; for a spray the stem rule asks the spot to wet the plant's base, the centroid
+rule only the middle of its leaves, which lies 15 mm (RMS) from the stem for the weeds under
+300 mm² and 24 mm for the larger ones of the Table 5 pass, seed 101, up to 80 mm). :data:`CENTRE_RULES` words each rule as the report's header states it.
 
 Which weeds count: those whose centre entered camera 1's view after the pass started (also
 sideways: camera 1 sees about 310 mm of the 400 mm working width, and a plant it never saw says
@@ -43,6 +47,7 @@ from sim.plants import PlantSpec
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "CENTRE_RULES",
     "DEFAULT_CROP_HEART_RADIUS_MM",
     "PlantScore",
     "Report",
@@ -58,6 +63,14 @@ __all__ = [
 
 #: The hit error of a weed is measured against the nearest shot of its tool within this.
 SEARCH_RADIUS_MM = 60.0
+
+#: The rule "treated" (and "damaged") of each ``centre`` of :func:`score`, as the report states it.
+CENTRE_RULES: dict[str, str] = {
+    "centroid": "a streak covers the centroid of the weed's top-view area (all its leaves, seen "
+    "from above) within the tolerance",
+    "stem": "a streak covers the weed's stem (where it grows from the ground) within the "
+    "tolerance; crops likewise at their stem",
+}
 
 #: A shot damages a crop when its footprint comes within this of the crop's centre, unless the
 #: unit file's ``[tool_choice] crop_heart_radius_mm`` says otherwise.
@@ -280,6 +293,8 @@ class Report:
             "",
             f"seed {m.get('seed')}, terrain {m.get('terrain')}, mean speed {m.get('mean_speed_mps', float('nan')):.2f} m/s, "
             f"tolerance {self.tolerance_mm:g} mm",
+            "",
+            f"Treated: {CENTRE_RULES.get(m.get('centre', 'centroid'), m.get('centre'))}.",
             "",
             f"Frames: {m.get('frame_rate_hz', float('nan')):g} frames/s per camera, camera 1 at "
             f"{'x'.join(str(v) for v in m.get('resolution_px', ()))} px.",

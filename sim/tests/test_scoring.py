@@ -11,7 +11,14 @@ from sim import Scenario, World
 from sim.actuators import Actuation, OutputTransition, actuations, load_transitions, parse_coil
 from sim.oracle import oracle_transitions
 from sim.plants import PlantSpec
-from sim.scoring import Report, combine_table5, score, score_plants, write_report
+from sim.scoring import (
+    CENTRE_RULES,
+    Report,
+    combine_table5,
+    score,
+    score_plants,
+    write_report,
+)
 
 
 def _spec(pid, cls="weed", area=100.0, x=0.0, y=0.0):
@@ -247,3 +254,35 @@ def test_weeds_camera_1_never_saw_do_not_count():
     assert 900_001 in ids
     assert 900_002 not in ids
     assert rep.table5()["stamping"]["cell"] == "1/1"
+
+
+def test_the_stem_rule_scores_weeds_at_their_stems():
+    """``centre="stem"`` (the closed loop's rule): a weed is treated when a streak covers its stem.
+    Shots aimed at the stems treat every weed by that rule; the report says which rule it used."""
+    from unitconfig import load_unit_config
+
+    cfg = load_unit_config()
+    scenario = Scenario(
+        seed=11, distance_m=2.0, scale=0.25, weed_density_per_m2=0.0, crop_missing_prob=1.0
+    )
+    weeds = [
+        _spec(900_001 + i, area=100.0, x=500.0 + 150.0 * i, y=-60.0 + 40.0 * i) for i in range(4)
+    ]
+    world = World(cfg, scenario, extra_plants=weeds)
+    centroids = {s.plant_id: world.plant_centre_mm(s) for s in weeds}
+    # an oracle that aims at the stems: it locates plants by plant_centre_mm
+    world.plant_centre_mm = lambda spec: (spec.x_mm, spec.y_mm)  # type: ignore[method-assign]
+    at_stems = oracle_transitions(world)
+    del world.plant_centre_mm
+    rep = score(world, at_stems, tolerance_mm=10.0, centre="stem")
+    assert {p.plant_id: p.centre_xy_mm for p in rep.plants} == {
+        s.plant_id: (s.x_mm, s.y_mm) for s in weeds
+    }
+    assert rep.table5()["stamping"]["cell"] == "4/4"
+    assert CENTRE_RULES["stem"] in rep.markdown()
+    by_centroid = score(world, at_stems, tolerance_mm=10.0)
+    for p in by_centroid.plants:
+        assert p.centre_xy_mm == pytest.approx(centroids[p.plant_id])
+    assert CENTRE_RULES["centroid"] in by_centroid.markdown()
+    with pytest.raises(ValueError, match="centre"):
+        score(world, at_stems, centre="middle")
