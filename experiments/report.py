@@ -134,6 +134,8 @@ def budget_markdown(results: Sequence[CellResult]) -> str:
         "|---|---|---|---|---|",
     ]
     for r in results:
+        if not r.passes:
+            continue  # not run (yet): the tables above show it as -
         n, total = treated(r)
         d, crops = crops_damaged(r)
         shots = ", ".join(f"{k} {v}" for k, v in sorted(shot_outcomes(r).items())) or "-"
