@@ -29,6 +29,13 @@ class Detection:
         Camera that took it. Defaults to 1.
     area_mm2 : float
         ``area_px`` on the ground at the camera's nominal height. Defaults to 0.0.
+    stem_px : tuple[float, float] or None
+        Where the plant's stem meets the ground, ``(x, y)`` in pixels of the frame, when the
+        detector locates it (only inside the image); None when it does not (the default, and
+        what the learned detectors report for now). The paper's detection system "has to provide
+        the exact stem location": the tracker places and follows an object at its stem when its
+        detections carry one (a ground point: unprojected at the ground's height), else at
+        ``centroid_px``, and the tools aim there.
     """
 
     centroid_px: tuple[float, float]
@@ -40,6 +47,7 @@ class Detection:
     frame_id: int
     camera_id: int = 1
     area_mm2: float = 0.0
+    stem_px: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -260,3 +261,102 @@ def test_a_plant_never_seen_whole_is_placed_between_its_own_edges(cfg, world) ->
     # a leaving view without any entering view of its plant makes no object
     ids = tr.add_detections(det(k, (200, front_k, 40, h - front_k)))
     assert ids == [None] and tr.counters.created_from_cut_views == 1
+
+
+def test_a_detection_with_a_stem_places_the_object_at_the_stem(cfg, world) -> None:
+    # The detections' centroids are the visible leaves' (here 12 mm off the stem, as for a weed
+    # partly under a crop leaf); the stem pixel is the plant's ground position.
+    run = Run(cfg, world)
+    for _ in range(9):
+        run.frame()
+    cam = run.tracker.cameras[1]
+    mm_px = cam.mm_per_px()
+    plant = world.plants[0]
+    fds = []
+    for k in (2, 3):
+        fd = run.detections(k)
+        dets = []
+        for d in fd.detections:
+            u, v = d.centroid_px
+            if d.label == "weed":  # leaves 12 mm to the side (+u) of the stem
+                d = replace(d, centroid_px=(u + 12.0 / mm_px, v), stem_px=(u, v))
+            dets.append(d)
+        fds.append(replace(fd, detections=tuple(dets)))
+    ids = run.tracker.add_detections(fds[0])
+    obj = run.tracker.objects[ids[0]]
+    # the tracked point is the leaves' centroid; the ground position is the stem's
+    assert np.hypot(obj.x_w_mm - plant.x_mm, obj.y_w_mm - plant.y_mm) == pytest.approx(
+        12.0, abs=0.6
+    )
+    assert obj.stem_w_mm is not None
+    assert np.hypot(obj.stem_w_mm[0] - plant.x_mm, obj.stem_w_mm[1] - plant.y_mm) < 0.5
+    x8, y8 = run.tracker.vehicle_position(obj, run.t(8))
+    assert x8 == pytest.approx(plant.x_mm - 80.0, abs=0.5)
+    assert y8 == pytest.approx(plant.y_mm, abs=0.5)
+    # a second view merges (at the stem) and averages its stem in
+    assert run.tracker.add_detections(fds[1])[0] == obj.id and obj.n_stems == 2
+    obj.status = "weed"
+    [ws] = run.tracker.weed_states(run.t(8))
+    assert (ws.x_mm, ws.y_mm) == pytest.approx((plant.x_mm - 80.0, plant.y_mm), abs=0.5)
+    # without a stem the object stays at the detection's centroid
+    run2 = Run(cfg, world)
+    for _ in range(9):
+        run2.frame()
+    ids2 = run2.tracker.add_detections(replace(fds[0], detections=tuple(
+        replace(d, stem_px=None) for d in fds[0].detections)))  # fmt: skip
+    obj2 = run2.tracker.objects[ids2[0]]
+    assert obj2.stem_w_mm is None
+    assert obj2.ground_w_mm == pytest.approx((obj.x_w_mm, obj.y_w_mm), abs=0.01)
+
+
+def test_a_hand_over_correction_moves_the_stem_with_the_tracked_point() -> None:
+    from vision.bayes_filter import ClassBelief
+    from vision.tracker.tracker import TrackedObject
+
+    obj = TrackedObject(1, 10.0, 20.0, 100.0, 10.0, 10.0, ClassBelief(0.0), 1, 0)
+    assert obj.ground_w_mm == (10.0, 20.0)
+    obj.add_stem(12.0, 8.0)
+    obj.add_stem(14.0, 10.0)
+    assert obj.ground_w_mm == (13.0, 9.0) and obj.n_stems == 2
+    obj.shift(-1.5, 2.0)
+    assert (obj.x_w_mm, obj.y_w_mm) == (8.5, 22.0)
+    assert obj.ground_w_mm == pytest.approx((11.5, 11.0))
+
+
+def test_a_partial_view_matched_by_its_stem_does_not_move_the_tracked_point(cfg, world) -> None:
+    # A weed mostly under a leaf: its visible part (40 mm^2 of 113) lies 15 mm beside its stem,
+    # farther than the merge distance (8 mm) from the leaves' centroid of a full view.
+    run = Run(cfg, world)
+    for _ in range(9):
+        run.frame()
+    mm_px = run.tracker.cameras[1].mm_per_px()
+    plant = world.plants[0]
+
+    def view(k: int, partial: bool) -> FrameDetections:
+        fd = run.detections(k)
+        dets = []
+        for d in fd.detections:
+            if d.label == "weed":
+                u, v = d.centroid_px
+                d = replace(d, stem_px=(u, v))
+                if partial:
+                    d = replace(d, centroid_px=(u + 15.0 / mm_px, v), area_mm2=40.0)
+            dets.append(d)
+        return replace(fd, detections=tuple(dets))
+
+    [oid, _] = run.tracker.add_detections(view(2, partial=True))
+    obj = run.tracker.objects[oid]
+    assert np.hypot(obj.x_w_mm - plant.x_mm, obj.y_w_mm - plant.y_mm) == pytest.approx(
+        15.0, abs=0.6
+    )
+    # a full view (more area) matched by its stem: the tracked point restarts from it
+    assert run.tracker.add_detections(view(3, partial=False))[0] == oid
+    assert np.hypot(obj.x_w_mm - plant.x_mm, obj.y_w_mm - plant.y_mm) < 0.5
+    assert obj.area_mm2 == pytest.approx(113.0)
+    # a partial view again: its label and stem count, its centroid does not
+    assert run.tracker.add_detections(view(4, partial=True))[0] == oid
+    assert np.hypot(obj.x_w_mm - plant.x_mm, obj.y_w_mm - plant.y_mm) < 0.5
+    assert obj.area_mm2 == pytest.approx(113.0)
+    assert (obj.n_stems, obj.n_detections, obj.belief.n_weed_labels) == (3, 3, 3)
+    assert obj.stem_w_mm is not None
+    assert np.hypot(obj.stem_w_mm[0] - plant.x_mm, obj.stem_w_mm[1] - plant.y_mm) < 0.5

@@ -43,14 +43,16 @@ def test_a_weed_partly_under_a_crop_leaf_is_reported_from_its_visible_part() -> 
 
 
 def test_a_plant_with_too_little_showing_is_not_reported() -> None:
-    half_hidden = _plant(4, "weed", visible=0.4, area_mm2=200.0)  # its centroid is not the weed's
+    half_hidden = _plant(4, "weed", visible=0.25, area_mm2=200.0)  # under the 30 % floor
     assert TruthDetector().detect_frame(_frame(half_hidden)).detections == ()
-    # without the fraction floor, what shows decides: 80 mm^2 is seen, 10 mm^2 and 0 are not
+    assert TruthDetector(min_visible=0.6).detect_frame(_frame(_plant(5, "weed", visible=0.4,
+                                                                     area_mm2=200.0))).detections == ()  # fmt: skip
+    # without the fraction floor, what shows decides: 50 mm^2 is seen, 10 mm^2 and 0 are not
     hidden = _plant(2, "weed", visible=0.05, area_mm2=200.0)
     assert 200.0 * 0.05 < TRUTH_MIN_VISIBLE_MM2
     none = _plant(3, "weed", visible=0.0, area_mm2=200.0, area_px=0)
     fd = TruthDetector(min_visible=0.0).detect_frame(_frame(half_hidden, hidden, none))
-    assert [d.area_mm2 for d in fd.detections] == [pytest.approx(80.0)]
+    assert [d.area_mm2 for d in fd.detections] == [pytest.approx(50.0)]
 
 
 def test_bad_floors_are_refused() -> None:
@@ -58,3 +60,17 @@ def test_bad_floors_are_refused() -> None:
         TruthDetector(min_area_mm2=0.0)
     with pytest.raises(ValueError, match="min_visible"):
         TruthDetector(min_visible=1.5)
+
+
+def test_the_stem_is_reported_where_it_lies_inside_the_image() -> None:
+    # a weed partly under a crop leaf: its stem is where it grows, whatever covers it
+    weed = _plant(2, "weed", visible=0.7, area_mm2=200.0, centroid=(321.5, 412.25),
+                  stem=(330.0, 405.5))  # fmt: skip
+    # a weed over the side edge: its stem lies outside the image, nothing locates it
+    edge = _plant(3, "weed", visible=0.8, area_mm2=200.0, centroid=(5.0, 300.0), stem=(-4.0, 300.0))
+    fd = TruthDetector().detect_frame(_frame(weed, edge))
+    assert [d.stem_px for d in fd.detections] == [(330.0, 405.5), None]
+    assert fd.detections[0].centroid_px == (321.5, 412.25)  # the centroid stays the visible part's
+    assert [
+        d.stem_px for d in TruthDetector(stems=False).detect_frame(_frame(weed)).detections
+    ] == [None]

@@ -11,6 +11,12 @@ cost per frame constant whatever the number of objects (paper section 4.2.3).
   pixel is unprojected with that frame's height and placed with that frame's pose.
 - A detection within ``merge_distance_mm`` of a known object is the same object: its label goes to
   the object's Bayes filter, its position is averaged in.
+- A detection that carries the plant's stem (``Detection.stem_px``) places the object at its stem
+  too: the stem is a ground point (unprojected at the ground's height), averaged over the
+  detections that carry it, and moved with every correction of the tracked point (the visible
+  leaves' centroid, which the templates and the height fit follow). The object's ground position
+  (:meth:`Tracker.vehicle_position`, the weed states the controller aims at, the crop zones) is
+  its stem when known, else the tracked point.
 - When an object leaves the detection camera and every label computed on a frame that saw it has
   arrived, the Bayes filter decides: crops are forgotten, weeds go on.
 - When an object enters the next camera, its template from the previous camera is aligned with an
@@ -67,7 +73,8 @@ class TrackedObject:
     id : int
         Tracker id, unique, increasing.
     x_w_mm, y_w_mm : float
-        Ground position in the world frame.
+        Ground position of the tracked point in the world frame (the centroid of the visible
+        leaves, ``z_mm`` above the ground), mm.
     area_mm2, length_mm, width_mm : float
         Size on the ground (area; extent along x and y).
     belief : ClassBelief
@@ -76,6 +83,10 @@ class TrackedObject:
         The camera that tracks it now.
     status : str
         ``"classifying"`` until finalised, then ``"weed"``.
+    stem_w_mm : tuple[float, float] or None
+        Where the stem meets the ground, world frame (mm): the mean over the detections that
+        carried a stem (``n_stems``), shifted with every hand-over correction of the tracked
+        point. None when no detection carried one.
     """
 
     id: int
@@ -97,10 +108,37 @@ class TrackedObject:
     handover_scores: list[float] = field(default_factory=list)
     z_mm: float = 0.0  # height of the tracked point (leaves) above the ground
     obs: list[tuple[float, float, float, float]] = field(default_factory=list)  # A_x, A_y, B_x, B_y
+    stem_w_mm: tuple[float, float] | None = None
+    n_stems: int = 0
 
     @property
     def p_weed(self) -> float:
         return self.belief.p_weed
+
+    @property
+    def ground_w_mm(self) -> tuple[float, float]:
+        """Where the plant is on the ground, world frame (mm): its stem when a detection
+        reported one, else the tracked point."""
+        if self.stem_w_mm is not None:
+            return self.stem_w_mm
+        return self.x_w_mm, self.y_w_mm
+
+    def add_stem(self, x_w_mm: float, y_w_mm: float) -> None:
+        """Average one more sighting of the stem (world frame, mm) into ``stem_w_mm``."""
+        if self.stem_w_mm is None:
+            self.stem_w_mm, self.n_stems = (x_w_mm, y_w_mm), 1
+            return
+        n = self.n_stems
+        sx, sy = self.stem_w_mm
+        self.stem_w_mm = ((sx * n + x_w_mm) / (n + 1), (sy * n + y_w_mm) / (n + 1))
+        self.n_stems = n + 1
+
+    def shift(self, dx_mm: float, dy_mm: float) -> None:
+        """Move the tracked point, and the stem with it, by ``(dx_mm, dy_mm)`` (world frame)."""
+        self.x_w_mm += dx_mm
+        self.y_w_mm += dy_mm
+        if self.stem_w_mm is not None:
+            self.stem_w_mm = (self.stem_w_mm[0] + dx_mm, self.stem_w_mm[1] + dy_mm)
 
 
 @dataclass
@@ -357,8 +395,11 @@ class Tracker:
                 z = self._solve_z(obj.obs, min_sightings=2)
                 if z is not None:
                     obj.z_mm = z
-                obj.x_w_mm = obs[0] + obj.z_mm * obs[2]
-                obj.y_w_mm = obs[1] + obj.z_mm * obs[3]
+                # the stem moves with the tracked point (one plant, one drift correction)
+                obj.shift(
+                    obs[0] + obj.z_mm * obs[2] - obj.x_w_mm,
+                    obs[1] + obj.z_mm * obs[3] - obj.y_w_mm,
+                )
                 self._take_over(obj, cam, frame, gray, res.measured_px)
                 obj.handovers += 1
                 self.counters.handovers += 1
@@ -452,6 +493,7 @@ class Tracker:
                 continue
             g = cam.unproject(np.array([det.centroid_px]), frame.height_mm)[0]
             xw, yw = to_world(frame.pose_mm, float(g[0]), float(g[1]))
+            stem = self._stem_world(cam, frame, det)
             area = det.area_mm2 if det.area_mm2 > 0 else det.area_px * mm_px * mm_px
             length = det.box_px[3] * mm_px  # rows run along -x
             width = det.box_px[2] * mm_px
@@ -462,7 +504,7 @@ class Tracker:
             # width and is never seen whole, so its visible part is what is tracked and treated.
             cut_top, cut_bottom = by < m, by + bh > cam.height_px - m
             at_border = cut_top or cut_bottom
-            obj = self._nearest(xw, yw, max(length, width), area)
+            obj = self._nearest(xw, yw, max(length, width), area, stem)
             placed: tuple[float, float, list[_CutView]] | None = None
             if obj is None and at_border:
                 if not cut_top:
@@ -487,8 +529,22 @@ class Tracker:
                     continue
             if obj is not None:
                 self.counters.merged += 1
-                if at_border and placed is None:
+                # Matched by its stem, a view whose leaves' centroid lies elsewhere gives its
+                # label and stem only when it shows less than the object's views (most of the
+                # plant hidden: its centroid would pull the tracked point, the height fit and
+                # the template off the leaves); when it shows more, the tracked point restarts
+                # from it (the earlier views were the partial ones).
+                partial = stem is not None and not self._centroid_agrees(
+                    obj, xw, yw, max(length, width)
+                )
+                if partial and not at_border and obj.handovers == 0 and area > obj.area_mm2:
+                    obj.obs.clear()
+                    obj.area_mm2, obj.length_mm, obj.width_mm = area, length, width
+                    partial = False
+                if (at_border or partial) and placed is None:
                     self.bayes.update(obj.belief, det.label, frame_id=result.frame_id)
+                    if stem is not None and obj.handovers == 0:  # a partial view shows the stem
+                        obj.add_stem(*stem)
                     obj.n_detections += 1
                     touched.append(obj.id)
                     continue
@@ -499,6 +555,8 @@ class Tracker:
                     obj.area_mm2 = (obj.area_mm2 * n + area) / (n + 1)
                     obj.length_mm = max(obj.length_mm, length)
                     obj.width_mm = max(obj.width_mm, width)
+                    if stem is not None:
+                        obj.add_stem(*stem)
                 obj.n_detections += 1
                 self.bayes.update(obj.belief, det.label, frame_id=result.frame_id)
                 if obj.handovers == 0 and frame.gray is not None:
@@ -520,6 +578,8 @@ class Tracker:
                     self._next_id, xw, yw, area, length, width, belief,
                     self.detection_camera_id, frame.t_ns, template_px=tpx,
                 )  # fmt: skip
+                if stem is not None:
+                    obj.add_stem(*stem)
                 if placed is None:
                     obj.obs.append(self._observation(cam, frame, g))
                 else:  # one sighting of the placed point (its height stays 0: one view)
@@ -536,6 +596,18 @@ class Tracker:
                 self._consume_entering(obj)
             touched.append(obj.id)
         return touched
+
+    @staticmethod
+    def _stem_world(
+        cam: GroundCamera, frame: BufferedFrame, det: Any
+    ) -> tuple[float, float] | None:
+        """The world position (mm) of the stem a detection reports, or None: the stem pixel is a
+        ground point, unprojected at the frame's height above the ground."""
+        stem_px = getattr(det, "stem_px", None)
+        if stem_px is None:
+            return None
+        gs = cam.unproject(np.array([stem_px], dtype=float), frame.height_mm)[0]
+        return to_world(frame.pose_mm, float(gs[0]), float(gs[1]))
 
     def _consume_entering(self, obj: TrackedObject) -> None:
         """Forget the entering views of a plant that has an object (they are its own): they
@@ -635,26 +707,46 @@ class Tracker:
         return float(np.clip(-(da * db).sum() / den, _Z_MIN_MM, _Z_MAX_MM))
 
     def _nearest(
-        self, xw: float, yw: float, size_mm: float, area_mm2: float
+        self,
+        xw: float,
+        yw: float,
+        size_mm: float,
+        area_mm2: float,
+        stem_w_mm: tuple[float, float] | None = None,
     ) -> TrackedObject | None:
         """The known object this detection belongs to: the nearest within the merge distance,
         or within ``merge_size_frac`` of the larger extent of the two (a large plant's centroid
         moves as its leaves are seen from another angle), and of a similar area (within a factor
-        4: a small weed beside a large crop is not the crop)."""
+        4: a small weed beside a large crop is not the crop). Distances are between stems when
+        the detection (``stem_w_mm``, world mm) and the object both have one (a stem does not
+        move as the leaves over it are hidden or cut by the image edge), else between the
+        detection's centroid ``(xw, yw)`` and the tracked point."""
         best, best_ratio = None, 1.0
-        c = self.config
         for obj in self.objects.values():
             if area_mm2 > 0 and obj.area_mm2 > 0:
                 r = area_mm2 / obj.area_mm2
                 if r > 4.0 or r < 0.25:
                     continue
-            d = math.hypot(obj.x_w_mm - xw, obj.y_w_mm - yw)
-            radius = max(
-                c.merge_distance_mm, c.merge_size_frac * max(size_mm, obj.length_mm, obj.width_mm)
-            )
+            if stem_w_mm is not None and obj.stem_w_mm is not None:
+                d = math.hypot(obj.stem_w_mm[0] - stem_w_mm[0], obj.stem_w_mm[1] - stem_w_mm[1])
+            else:
+                d = math.hypot(obj.x_w_mm - xw, obj.y_w_mm - yw)
+            radius = self._merge_radius(obj, size_mm)
             if d <= radius * best_ratio:
                 best, best_ratio = obj, d / radius
         return best
+
+    def _merge_radius(self, obj: TrackedObject, size_mm: float) -> float:
+        """How far (mm) a detection of extent ``size_mm`` may lie from ``obj`` to be it."""
+        c = self.config
+        return max(
+            c.merge_distance_mm, c.merge_size_frac * max(size_mm, obj.length_mm, obj.width_mm)
+        )
+
+    def _centroid_agrees(self, obj: TrackedObject, xw: float, yw: float, size_mm: float) -> bool:
+        """The detection's centroid ``(xw, yw)`` (world, mm) lies within the merge radius of the
+        object's tracked point (the rule by which detections without a stem merge)."""
+        return math.hypot(obj.x_w_mm - xw, obj.y_w_mm - yw) <= self._merge_radius(obj, size_mm)
 
     # ------------------------------------------------------------------ decisions
     def update(self, now_ns: int) -> TrackerEvents:
@@ -676,8 +768,7 @@ class Tracker:
                         ev.crops.append(obj.id)
                         # not tracked any more, but remembered where it is: no tool may touch it
                         self.crops[obj.id] = (
-                            obj.x_w_mm,
-                            obj.y_w_mm,
+                            *obj.ground_w_mm,
                             max(obj.length_mm, obj.width_mm) / 2.0,
                         )
                         continue
@@ -709,11 +800,12 @@ class Tracker:
 
     # ------------------------------------------------------------------ queries
     def vehicle_position(self, obj: TrackedObject, t_ns: int) -> tuple[float, float]:
-        """The object's ground position in the vehicle frame at ``t_ns`` (mm)."""
+        """The object's ground position (its stem when known, else the tracked point:
+        :attr:`TrackedObject.ground_w_mm`) in the vehicle frame at ``t_ns`` (mm)."""
         pose = self.pose.pose_at(t_ns)
         if pose is None:
             raise ValueError(f"t_ns = {t_ns}: before the first pose")
-        xv, yv = to_vehicle(pose, obj.x_w_mm, obj.y_w_mm)
+        xv, yv = to_vehicle(pose, *obj.ground_w_mm)
         return float(xv), float(yv)
 
     def velocity(self) -> Velocity:
