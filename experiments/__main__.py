@@ -121,6 +121,12 @@ def main(argv: list[str] | None = None) -> int:
         else f"{wall_min:.1f} min wall with {args.jobs} worker processes"
     )
     machine = f"{os.cpu_count()} cores ({platform.processor() or platform.machine()})"
+    from sim.scoring import CENTRE_RULES
+
+    centres = sorted(
+        {p.get("meta", {}).get("centre", "centroid") for r in results for p in r.passes}
+    )
+    rule = "; ".join(f"{c}: {CENTRE_RULES.get(c, c)}" for c in centres) or "no pass run"
     command = " ".join(argv if argv is not None else sys.argv[1:])
     header = "\n".join(
         [
@@ -132,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
             f"Frames: {frame_rate:g} frames/s per camera at {res} px (camera 1; the unit file's "
             "rate and resolution unless overridden). Passes on virtual time: the same seeds give "
             "the same figures on any machine.",
+            f"Treated (the scoring rule of these passes): {rule}.",
             "",
         ]
     )
