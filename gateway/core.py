@@ -615,6 +615,15 @@ class Gateway:
         if self.on_fate is not None:
             self.on_fate(fm)
 
+    def _not_sent(self, t: Tracked, fate: m.Fate, detail_in_plc: str, detail_new: str) -> None:
+        """A message of ``t`` that will not go to the PLC: an UPDATE leaves the PLC's previous
+        version in place (final fate, the target stays known); a new target is finished."""
+        if t.in_plc:  # the PLC keeps the previous version
+            self._fate(t, fate, True, detail=detail_in_plc)
+            t.done = True
+        else:
+            self._finish(t, fate, detail=detail_new)
+
     def _finish(self, t: Tracked, fate: m.Fate, code: int = 0, detail: str = "") -> None:
         t.done = True
         self._fate(t, fate, True, code, detail)
@@ -667,22 +676,16 @@ class Gateway:
                 op = OP_UPDATE if t.in_plc else OP_ADD
                 if msg.t_fire_ns < now + margin:
                     self.counters.expired += 1
-                    if t.in_plc:  # the PLC keeps the previous version
-                        self._fate(t, m.Fate.EXPIRED, True, detail="update came too late")
-                        t.done = True
-                    else:
-                        self._finish(t, m.Fate.EXPIRED, detail="fire time passed before sending")
+                    self._not_sent(t, m.Fate.EXPIRED, "update came too late",
+                                   "fire time passed before sending")  # fmt: skip
                     continue
             if op == OP_CANCEL:
                 fire_us = t.plc_fire_us
             else:
                 conv = self._plc_fire_us(est, msg)
                 if conv is None:
-                    if t.in_plc:  # the PLC keeps the previous version
-                        self._fate(t, m.Fate.INVALID, True, detail="fire time not convertible")
-                        t.done = True
-                    else:
-                        self._finish(t, m.Fate.INVALID, detail="fire time not convertible")
+                    self._not_sent(t, m.Fate.INVALID, "fire time not convertible",
+                                   "fire time not convertible")  # fmt: skip
                     continue
                 fire_us = conv
             rec = [

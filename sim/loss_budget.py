@@ -94,16 +94,7 @@ OUTCOMES = (
 
 #: Where an object of the weed's own can end, from upstream to downstream: of several objects
 #: the one that went farthest gives the weed's outcome.
-LOSS_ORDER = (
-    "no_track",
-    "labelled_crop",
-    "withheld_crop",
-    "no_tool",
-    "not_planned",
-    "rejected_plc",
-    "missed_plc",
-    "fired_missed",
-)
+LOSS_ORDER = OUTCOMES[OUTCOMES.index("no_track") :]
 
 OUTCOME_TEXT = {
     "outside_view": "outside camera 1's view",
