@@ -360,3 +360,36 @@ def test_a_partial_view_matched_by_its_stem_does_not_move_the_tracked_point(cfg,
     assert (obj.n_stems, obj.n_detections, obj.belief.n_weed_labels) == (3, 3, 3)
     assert obj.stem_w_mm is not None
     assert np.hypot(obj.stem_w_mm[0] - plant.x_mm, obj.stem_w_mm[1] - plant.y_mm) < 0.5
+
+
+def test_a_long_weed_beside_a_crop_does_not_merge_into_it_by_its_stem(cfg, world) -> None:
+    # A long grass blade (280 mm across, area like the beet's) whose stem is 40 mm from a
+    # beet's: the leaves-based merge radius (a quarter of its extent, 70 mm) must not apply to
+    # the stems, or its stem is averaged into the beet's and the crop zone moves 20 mm onto the
+    # weed (Table 5, 1 m/s: a weed 11 mm from a beet stamped beside the beet's stem).
+    run = Run(cfg, world)
+    for _ in range(9):
+        run.frame()
+    mm_px = run.tracker.cameras[1].mm_per_px()
+    crop = world.plants[1]
+    fd = run.detections(2)
+    [det_crop] = [replace(d, stem_px=d.centroid_px) for d in fd.detections if d.label == "crop"]
+    u, v = det_crop.centroid_px
+    uw = u + 40.0 / mm_px
+    blade = replace(
+        det_crop,
+        centroid_px=(uw, v),
+        stem_px=(uw, v),
+        box_px=(int(uw - 140.0 / mm_px), int(v) - 3, int(280.0 / mm_px), 6),
+        label="weed",
+    )
+    ids = run.tracker.add_detections(replace(fd, detections=(det_crop, blade)))
+    assert None not in ids and ids[0] != ids[1]
+    obj = run.tracker.objects[ids[0]]
+    assert obj.stem_w_mm is not None
+    assert np.hypot(obj.stem_w_mm[0] - crop.x_mm, obj.stem_w_mm[1] - crop.y_mm) < 0.5
+    # the beet's next view still merges by its stem
+    fd3 = run.detections(3)
+    [det3] = [replace(d, stem_px=d.centroid_px) for d in fd3.detections if d.label == "crop"]
+    assert run.tracker.add_detections(replace(fd3, detections=(det3,))) == [ids[0]]
+    assert obj.n_stems == 2

@@ -720,7 +720,8 @@ class Tracker:
         4: a small weed beside a large crop is not the crop). Distances are between stems when
         the detection (``stem_w_mm``, world mm) and the object both have one (a stem does not
         move as the leaves over it are hidden or cut by the image edge), else between the
-        detection's centroid ``(xw, yw)`` and the tracked point."""
+        detection's centroid ``(xw, yw)`` and the tracked point; two stems match within
+        ``merge_distance_mm`` only (a stem does not grow with the plant's extent)."""
         best, best_ratio = None, 1.0
         for obj in self.objects.values():
             if area_mm2 > 0 and obj.area_mm2 > 0:
@@ -729,9 +730,13 @@ class Tracker:
                     continue
             if stem_w_mm is not None and obj.stem_w_mm is not None:
                 d = math.hypot(obj.stem_w_mm[0] - stem_w_mm[0], obj.stem_w_mm[1] - stem_w_mm[1])
+                # a stem is a point: it does not spread with the leaves, so two stems farther
+                # apart than the merge distance are two plants (a long grass blade beside a
+                # beet must not pull the beet's remembered stem, and its crop zone, onto it)
+                radius = self.config.merge_distance_mm
             else:
                 d = math.hypot(obj.x_w_mm - xw, obj.y_w_mm - yw)
-            radius = self._merge_radius(obj, size_mm)
+                radius = self._merge_radius(obj, size_mm)
             if d <= radius * best_ratio:
                 best, best_ratio = obj, d / radius
         return best
