@@ -8,6 +8,8 @@ import socket
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
 
 import pytest
 import zenoh
@@ -17,6 +19,7 @@ from gateway.config import ClockSyncSection, GatewayConfig, GatewaySection, Zeno
 from gateway.core import Gateway
 from gateway.link import ModbusTarget
 from gateway.plcmap import PlcMap
+from gateway.testing import FakePlc
 
 
 def free_port() -> int:
@@ -137,6 +140,41 @@ async def running_gateway(
         gw.stop()
         with contextlib.suppress(asyncio.CancelledError):
             await task
+
+
+@dataclass
+class FakeRig:
+    """A gateway of its own unit on a fake PLC, with the unit's fate log and target publisher."""
+
+    plc: FakePlc
+    unit: str
+    gw: Gateway
+    fates: FateLog
+    pub: Any  # zenoh.Publisher of the unit's targets, on session B
+
+
+@contextlib.asynccontextmanager
+async def fake_plc_rig(
+    session_a: zenoh.Session, session_b: zenoh.Session, **gateway: object
+) -> AsyncIterator[FakeRig]:
+    """A fake PLC on a free port, a gateway of a new unit on it (``gateway``: its config's
+    ``[gateway]`` keys), that unit's fate log and a publisher of its targets; all stopped when
+    the block ends."""
+    plc = FakePlc()
+    port = await plc.start()
+    unit = unique_unit()
+    fates = FateLog(session_b, unit)
+    try:
+        config = make_config(unit, port, **gateway)
+        async with running_gateway(config, session_a, session_b, plc.map) as gw:
+            pub = session_b.declare_publisher(m.key_targets(unit))
+            try:
+                yield FakeRig(plc, unit, gw, fates, pub)
+            finally:
+                pub.undeclare()
+    finally:
+        fates.close()
+        await plc.stop()
 
 
 def target(

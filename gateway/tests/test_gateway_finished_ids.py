@@ -10,8 +10,7 @@ import time
 import zenoh
 
 from gateway import messages as m
-from gateway.testing import FakePlc
-from gateway.tests.conftest import FateLog, make_config, running_gateway, target, unique_unit, until
+from gateway.tests.conftest import fake_plc_rig, target, until
 
 S = 1_000_000_000
 
@@ -22,12 +21,8 @@ def test_messages_for_a_finished_id_never_reach_the_plc(
     a, b = zenoh_pair
 
     async def body() -> None:
-        plc = FakePlc()
-        port = await plc.start()
-        unit = unique_unit()
-        fates = FateLog(b, unit)
-        async with running_gateway(make_config(unit, port), a, b, plc.map) as gw:
-            pub = b.declare_publisher(m.key_targets(unit))
+        async with fake_plc_rig(a, b) as rig:
+            plc, unit, gw, fates, pub = rig.plc, rig.unit, rig.gw, rig.fates, rig.pub
             t0 = time.monotonic_ns() + 3 * S
             pub.put(m.encode(target(unit, 4001, t0, seq=20)))
             await until(lambda: m.Fate.ACCEPTED in fates.of(4001), 5, "accepted")
@@ -49,13 +44,12 @@ def test_messages_for_a_finished_id_never_reach_the_plc(
                 (21, m.Fate.DUPLICATE, False),
             ]
             assert late[0].detail == "id already used and finished"
-            await asyncio.sleep(0.2)
+            # a later target answered by the PLC: the messages before it were handled by then
+            pub.put(m.encode(target(unit, 4002, t0, seq=23)))
+            await until(lambda: m.Fate.ACCEPTED in fates.of(4002), 5, "4002 accepted")
             # no record of the id reached the PLC again
             assert [r for r in plc.stats.results if r[0] == 4001] == records
             assert plc.stats.accepted.get(4001) == 1
             assert gw.counters.duplicate_msgs == 1 and gw.counters.stale_msgs == 2
-            pub.undeclare()
-        fates.close()
-        await plc.stop()
 
     asyncio.run(body())

@@ -16,8 +16,7 @@ import zenoh
 from clocksync.estimator import ClockEstimate
 from gateway import messages as m
 from gateway.core import Gateway
-from gateway.testing import FakePlc
-from gateway.tests.conftest import FateLog, make_config, running_gateway, target, unique_unit, until
+from gateway.tests.conftest import fake_plc_rig, target, until
 
 S = 1_000_000_000
 
@@ -64,12 +63,8 @@ def test_hostile_targets_rejected_and_the_gateway_goes_on(
     a, b = zenoh_pair
 
     async def body() -> None:
-        plc = FakePlc()
-        port = await plc.start()
-        unit = unique_unit()
-        fates = FateLog(b, unit)
-        async with running_gateway(make_config(unit, port), a, b, plc.map) as gw:
-            pub = b.declare_publisher(m.key_targets(unit))
+        async with fake_plc_rig(a, b) as rig:
+            plc, unit, gw, fates, pub = rig.plc, rig.unit, rig.gw, rig.fates, rig.pub
             t0 = time.monotonic_ns() + 3 * S
             bad = list(hostile(unit, t0))
             no_id = [b"x" * (m.PAYLOAD_MAX_BYTES + 1), b"[" * 50_000, b'{"id": 10' + b"0" * 400]
@@ -99,9 +94,6 @@ def test_hostile_targets_rejected_and_the_gateway_goes_on(
             pub.put(m.encode(target(unit, 4201, t0 + 10_000_000, seq=2)))
             await until(lambda: m.Fate.ACCEPTED in fates.of(4201), 5, "4201 accepted")
             assert alive(gw)
-            pub.undeclare()
-        fates.close()
-        await plc.stop()
 
     run(body())
 
@@ -110,20 +102,13 @@ def test_wrong_unit_answered_invalid(zenoh_pair: tuple[zenoh.Session, zenoh.Sess
     a, b = zenoh_pair
 
     async def body() -> None:
-        plc = FakePlc()
-        port = await plc.start()
-        unit = unique_unit()
-        fates = FateLog(b, unit)
-        async with running_gateway(make_config(unit, port), a, b, plc.map) as gw:
-            pub = b.declare_publisher(m.key_targets(unit))
+        async with fake_plc_rig(a, b) as rig:
+            plc, gw, fates, pub = rig.plc, rig.gw, rig.fates, rig.pub
             t0 = time.monotonic_ns() + 3 * S
             pub.put(m.encode(target("elsewhere", 4300, t0, seq=5)))
             await until(lambda: m.Fate.INVALID in fates.of(4300), 5, "4300 invalid")
             assert "elsewhere" in fates.of_id(4300)[0].detail
             assert gw.counters.rejected == 1 and 4300 not in plc.stats.accepted
-            pub.undeclare()
-        fates.close()
-        await plc.stop()
 
     run(body())
 
@@ -145,12 +130,8 @@ def test_unconvertible_fire_time_refuses_that_target_only(
     monkeypatch.setattr(ClockEstimate, "to_plc_us", to_plc_us)
 
     async def body() -> None:
-        plc = FakePlc()
-        port = await plc.start()
-        unit = unique_unit()
-        fates = FateLog(b, unit)
-        async with running_gateway(make_config(unit, port), a, b, plc.map) as gw:
-            pub = b.declare_publisher(m.key_targets(unit))
+        async with fake_plc_rig(a, b) as rig:
+            plc, unit, gw, fates, pub = rig.plc, rig.unit, rig.gw, rig.fates, rig.pub
             pub.put(m.encode(target(unit, 4400, poison - 1_000_000, seq=1)))
             pub.put(m.encode(target(unit, 4401, poison, seq=2)))
             pub.put(m.encode(target(unit, 4402, poison + 1_000_000, seq=3)))
@@ -168,9 +149,6 @@ def test_unconvertible_fire_time_refuses_that_target_only(
             assert alive(gw)
             pub.put(m.encode(target(unit, 4403, poison + 2_000_000, seq=4)))
             await until(lambda: m.Fate.ACCEPTED in fates.of(4403), 5, "4403 accepted")
-            pub.undeclare()
-        fates.close()
-        await plc.stop()
 
     run(body())
 
@@ -181,10 +159,8 @@ def test_command_errors_are_answered_and_the_gateway_goes_on(
     a, b = zenoh_pair
 
     async def body() -> None:
-        plc = FakePlc()
-        port = await plc.start()
-        unit = unique_unit()
-        async with running_gateway(make_config(unit, port), a, b, plc.map) as gw:
+        async with fake_plc_rig(a, b) as rig:
+            plc, unit, gw = rig.plc, rig.unit, rig.gw
 
             def query(name: str, payload: bytes | None = None) -> dict:
                 replies = list(b.get(m.key_cmd(unit, name), payload=payload, timeout=5.0))
