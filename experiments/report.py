@@ -73,6 +73,12 @@ def stamp_bound(r: CellResult) -> tuple[int, int] | None:
     return sum(int(b["stampable"]) for b in got), sum(int(b["total"]) for b in got)
 
 
+def untreatable(r: CellResult) -> int:
+    """Weeds of a cell not treated whose stem lies too near a crop's for any shot centred on it
+    (``sim.loss_budget.WeedOutcome.untreatable``)."""
+    return sum(int((p.get("loss_budget") or {}).get("untreatable") or 0) for p in r.passes)
+
+
 def _pct(n: int, total: int) -> str:
     return f"{100.0 * n / total:.1f} %" if total else "-"
 
@@ -95,6 +101,7 @@ def cell_row(r: CellResult) -> dict[str, Any]:
         "crops": crops,
         "loss_budget": dict(sorted(budget(r).items())),
         "stamp_bound": stamp_bound(r),
+        "untreatable": untreatable(r),
         "outside_view": outside_view(r),
         "shots": dict(sorted(shot_outcomes(r).items())),
         "frame_rate_hz": first.get("frame_rate_hz"),
@@ -140,8 +147,8 @@ def table5_markdown(results: Sequence[CellResult], experiment: str = "table5") -
 
 def budget_markdown(results: Sequence[CellResult]) -> str:
     lines = [
-        "| cell | treated | bound | crops damaged | where the others were lost | shots |",
-        "|---|---|---|---|---|---|",
+        "| cell | treated | bound | untreatable | crops damaged | where the others were lost | shots |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in results:
         if not r.passes:
@@ -153,13 +160,15 @@ def budget_markdown(results: Sequence[CellResult]) -> str:
         sb = stamp_bound(r)
         bound = f"{sb[0]}/{sb[1]}" if sb else "-"
         lines.append(
-            f"| {r.cell.label} | {n}/{total}{flag} ({_pct(n, total)}) | {bound} | {d}/{crops} | "
-            f"{_losses_text(budget(r))} | {shots} |"
+            f"| {r.cell.label} | {n}/{total}{flag} ({_pct(n, total)}) | {bound} | "
+            f"{untreatable(r)} | {d}/{crops} | {_losses_text(budget(r))} | {shots} |"
         )
     lines.append("")
     lines.append(
         "bound: the stamped weeds that any controller could stamp, knowing every stem exactly "
-        "(both ranks, the PLC's cylinder cycle; no crops, no prediction error)."
+        "(both ranks, the PLC's cylinder cycle; no crops, no prediction error). untreatable: "
+        "weeds lost whose stem lies within the crop heart radius + the bolt radius of a crop's "
+        "stem (no shot centred on them spares the crop)."
     )
     return "\n".join(lines)
 

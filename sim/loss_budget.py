@@ -54,6 +54,7 @@ the pass whose centre a shot's footprint came within ``crop_heart_radius_mm`` of
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections import Counter
@@ -64,6 +65,7 @@ from typing import Any
 import numpy as np
 
 from sim.actuators import Actuation
+from sim.scoring import crop_heart_radius_mm
 
 log = logging.getLogger(__name__)
 
@@ -188,6 +190,12 @@ class WeedOutcome:
         ``fired_missed``: ``timing``, ``lane`` or ``tracking``.
     covered : bool
         A streak covered its centre (always for ``treated``; by chance for ``outside_view``).
+    crop_stem_mm : float or None
+        A weed not treated: the true distance from its stem to the nearest crop's stem, mm.
+    untreatable : bool
+        A weed not treated whose stem lies within the crop heart radius + the smallest tool
+        radius of the unit (the bolt's) of a crop's stem: no shot centred on it spares the crop,
+        by the scorer's own rule. A property of the field, not of the controller.
     """
 
     plant_id: int
@@ -206,6 +214,8 @@ class WeedOutcome:
     lateral_mm: float | None = None
     cause: str | None = None
     covered: bool = False
+    crop_stem_mm: float | None = None
+    untreatable: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {
@@ -227,6 +237,10 @@ class WeedOutcome:
                 d[k] = round(v, 2)
         if self.covered and self.outcome != "treated":
             d["covered"] = True
+        if self.crop_stem_mm is not None:
+            d["crop_stem_mm"] = round(self.crop_stem_mm, 2)
+        if self.untreatable:
+            d["untreatable"] = True
         return d
 
 
@@ -256,6 +270,11 @@ class LossBudget:
             out[w.outcome]["total"] += 1
         return out
 
+    def untreatable(self) -> int:
+        """Weeds not treated whose stem lies too near a crop's for any shot on it
+        (:attr:`WeedOutcome.untreatable`)."""
+        return sum(1 for w in self.weeds if w.untreatable)
+
     def fired_missed(self) -> dict[str, Any]:
         """Causes and mean absolute errors of the weeds fired at and missed."""
         ws = [w for w in self.weeds if w.outcome == "fired_missed"]
@@ -275,6 +294,7 @@ class LossBudget:
             "traced": self.traced,
             "outcomes": {o: c for o, c in self.counts().items() if c["total"]},
             "fired_missed": self.fired_missed(),
+            "untreatable": self.untreatable(),
             "weeds": [w.to_dict() for w in self.weeds],
         }
 
@@ -305,6 +325,14 @@ class LossBudget:
                 f"{fm['mean_abs_along_mm']:.1f} mm, mean |lateral| {fm['mean_abs_lateral_mm']:.1f} mm."
                 if fm["mean_abs_along_mm"] is not None
                 else f"Fired and missed: {fm['n']} ({causes}).",
+                "",
+            ]
+        n_un = self.untreatable()
+        if n_un:
+            lines += [
+                f"Untreatable: {_n(n_un, 'weed')} not treated whose stem lies within the crop "
+                "heart radius + the bolt radius of a crop's stem (no shot centred on it spares "
+                "the crop).",
                 "",
             ]
         lost = [w for w in self.weeds if w.outcome not in ("treated", "outside_view")]
@@ -598,7 +626,17 @@ class _Context:
                 "loss budget: %d camera-1 frames without recorded truth (projected)", len(projected)
             )
         self.owner = {o: c.most_common(1)[0][0] for o, c in per_object.items()}
-        self.cls_of: dict[int, str] = {s.plant_id: s.cls for s in world.plants_passed()}
+        passed = world.plants_passed()
+        self.cls_of: dict[int, str] = {s.plant_id: s.cls for s in passed}
+        # stems (field frame), for the weeds too near a crop to be treated at all
+        self.specs = {s.plant_id: (s.x_mm, s.y_mm) for s in passed}
+        self.crop_stems = [(s.x_mm, s.y_mm) for s in passed if s.cls == "crop"]
+        bolt_mm = min(
+            self.cfg.tools.front_stamp.bolt_diameter_mm,
+            self.cfg.tools.rear_stamp.bolt_diameter_mm,
+            self.cfg.tools.spray.spot_diameter_mm,
+        ) / 2.0
+        self.untreatable_mm = crop_heart_radius_mm(self.cfg) + bolt_mm
         self.visible: dict[int, tuple[int, float]] = {}  # plant -> (frames, best visibility)
         for truth in trace.truth.values():
             for p in truth:
@@ -648,6 +686,16 @@ class _Context:
 
     # ------------------------------------------------------------------ weeds
     def weed(self, p: Any) -> WeedOutcome:
+        w = self._weed(p)
+        if w.outcome in ("treated", "outside_view"):
+            return w
+        stem = self.specs.get(p.plant_id)
+        if stem is None or not self.crop_stems:
+            return w
+        d = min(math.hypot(cx - stem[0], cy - stem[1]) for cx, cy in self.crop_stems)
+        return dataclasses.replace(w, crop_stem_mm=d, untreatable=d < self.untreatable_mm)
+
+    def _weed(self, p: Any) -> WeedOutcome:
         base = {"plant_id": p.plant_id, "tool": p.tool, "centre_xy_mm": p.centre_xy_mm}
         dets = self.dets_of.get(p.plant_id, [])
         objs = tuple(sorted({d.object_id for d in dets if d.object_id is not None}))

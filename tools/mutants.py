@@ -215,7 +215,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "else w.area_mm2 >= self.spray_min_area_mm2", "else w.area_mm2 > self.spray_min_area_mm2",
            PC_TESTS, "a weed exactly at spray_min_area_mm2 is stamped"),
     Mutant("pc-crop-rule-off", "vision/predictive_control.py",
-           "return _Option(p, rank, offset, clearance, clearance > self.crop_keepout_mm)",
+           "return _Option(p, rank, offset, clearance, clearance > keepout)",
            "return _Option(p, rank, offset, clearance, True)",
            PC_TESTS, "a shot near a crop's centre is not withheld"),
     Mutant("pc-reach-ignored", "vision/predictive_control.py",

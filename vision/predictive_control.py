@@ -387,6 +387,7 @@ class ControlCounters:
     busy: int = 0
     protected: int = 0  # weeds left untreated because every tool would touch a crop's heart
     sprays_stamped: int = 0  # large weeds stamped because the spray would reach a crop
+    sprays_shortened: int = 0  # long weeds given the default spray: the long one would reach a crop
     standstill: int = 0
     rank_switches: int = 0  # stamps moved to the other cylinder rank (CANCEL + ADD)
     out_of_reach: int = 0  # weeds whose only free cylinder lane could not reach them
@@ -434,8 +435,10 @@ class PredictiveController:
         self.lanes = unit_config.unit.lanes
         self.spray_min_area_mm2 = unit_config.tool_choice.spray_min_area_mm2
         c = self.control
-        #: a footprint this close to a crop's centre withholds the shot (mm)
+        #: a footprint this close to a crop's centre withholds the shot at the tool (mm); farther
+        #: from the tool the keep-out grows by ``crop_margin_per_m_mm`` (:meth:`_keepout_mm`)
         self.crop_keepout_mm = unit_config.tool_choice.crop_heart_radius_mm + c.crop_margin_mm
+        self._margin_per_mm = c.crop_margin_per_m_mm / 1000.0
         fs, rs, sp = tools.front_stamp, tools.rear_stamp, tools.spray
 
         def stamp_rank(name: TargetList, rank: Any, override: float | None) -> _Rank:
@@ -549,7 +552,9 @@ class PredictiveController:
         return _Planned(0, w.object_id, rank.name, lane, t_fire, t_fire + rank.busy_ns, 0,
                         rank.x_mm, y, w.area_mm2, w.p_weed, t_hit)  # fmt: skip
 
-    def _plan_spray(self, w: WeedState, v: Velocity) -> _Planned | None:
+    def _plan_spray(self, w: WeedState, v: Velocity, short: bool = False) -> _Planned | None:
+        """The spray of ``w``: over the weed's length, centred on it; ``short``: the default
+        spray only, centred on the weed's centre (beside a crop the long streak would reach)."""
         sp = self._spray_cfg
         hit = self._hit(w, v, self.spray.x_mm)
         if hit is None:
@@ -560,6 +565,8 @@ class PredictiveController:
         extra_mm = max(0.0, w.length_mm + 2 * self.control.spray_margin_mm - sp.spot_diameter_mm)
         longest_ms = min(sp.max_on_ms, self.control.max_spray_ms)
         duration_ms = min(longest_ms, sp.default_duration_ms + extra_mm / v.vx_mps)
+        if short:
+            duration_ms = min(duration_ms, sp.default_duration_ms)
         t_fire = t_hit - self.spray.delay_ns - round(duration_ms * _NS_PER_MS / 2)
         return self._spray_window(
             _Planned(
@@ -645,8 +652,23 @@ class PredictiveController:
             return -half, half + max(0.0, sp.close_latency_ms - sp.open_latency_ms)
         return 0.0, rank.contact_ms
 
+    def _keepout_mm(self, p: _Planned, w: WeedState, v: Velocity) -> float:
+        """How near a crop's centre ``p``'s footprint may come (mm): the crop's heart radius, the
+        margin at the tool, and ``crop_margin_per_m_mm`` per metre of the travel left from the
+        weed's state to the hit (the lateral prediction error grows with it: RMS ~2 mm within
+        50 mm of the tool, ~8 mm at 150-200 mm, ~15 mm at 300 mm; docs/tracking.md). The last
+        re-plan, ``freeze_before_fire_ms`` + the tool's delay before the hit, decides."""
+        travel_mm = max(0.0, (p.t_hit_ns - w.t_ns) / _NS_PER_MS) * math.hypot(v.vx_mps, v.vy_mps)
+        return self.crop_keepout_mm + self._margin_per_mm * travel_mm
+
     def _crop_clearance(
-        self, p: _Planned, rank: _Rank, w: WeedState, v: Velocity, crops: Sequence[CropZone]
+        self,
+        p: _Planned,
+        rank: _Rank,
+        w: WeedState,
+        v: Velocity,
+        crops: Sequence[CropZone],
+        keepout_mm: float,
     ) -> float:
         """Distance from the nearest crop centre to the edge of ``p``'s footprint on the ground
         (mm; inf with no crop near). The footprint is the tool's disk swept over the ground while
@@ -663,7 +685,7 @@ class PredictiveController:
         reach = abs(tool[1] - p.y_mm) + sweep + rank.radius_mm
         near = [
             c for c in crops
-            if math.hypot(c.x_mm - w.x_mm, c.y_mm - w.y_mm) < reach + self.crop_keepout_mm + 1.0
+            if math.hypot(c.x_mm - w.x_mm, c.y_mm - w.y_mm) < reach + keepout_mm + 1.0
         ]  # fmt: skip
         if not near:
             return math.inf
@@ -690,9 +712,10 @@ class PredictiveController:
     ) -> _Option | None:
         if p is None:
             return None
-        clearance = self._crop_clearance(p, rank, w, v, crops)
+        keepout = self._keepout_mm(p, w, v)
+        clearance = self._crop_clearance(p, rank, w, v, crops, keepout)
         offset = abs(rank.rank.lane_y_mm(p.lane) - p.y_mm)
-        return _Option(p, rank, offset, clearance, clearance > self.crop_keepout_mm)
+        return _Option(p, rank, offset, clearance, clearance > keepout)
 
     def _stamp_options(self, w: WeedState, v: Velocity, crops: Sequence[CropZone]) -> list[_Option]:
         """Both cylinder ranks' options, the one whose lane is nearer the weed first (the front
@@ -743,6 +766,12 @@ class PredictiveController:
             o = self._option(self.spray, self._plan_spray(w, v), w, v, crops)
             if o is None:
                 return None, "no_tool", "the weed does not reach the nozzles"
+            if not o.safe and o.plan.duration_ms > self._spray_cfg.default_duration_ms:
+                # the streak over a long weed would reach a crop: the default spray on its centre
+                short = self._option(self.spray, self._plan_spray(w, v, short=True), w, v, crops)
+                if short is not None and short.safe:
+                    o = short
+                    self._count("sprays_shortened", w.object_id)
             if o.safe:
                 # the PLC refuses (BUSY) a spray overlapping another of its nozzle: cut it to fit
                 fitted, other = self._fit_spray(o.plan)
@@ -766,11 +795,20 @@ class PredictiveController:
                              and o.offset_mm <= hold)
         ]  # fmt: skip
         if not usable:
-            if nozzle_busy and any(o.safe for o in opts):
-                return None, "no_tool", nozzle_busy
-            if not any(o.safe for o in opts):
+            # the decisive reason: a crop, when every bolt that would reach the weed comes near
+            # a crop's centre (a free lane out of reach is no alternative to a blocked one)
+            reaching = [
+                o for o in opts
+                if o.reaches or (previous is not None and o.rank.name == previous.list
+                                 and o.offset_mm <= hold)
+            ]  # fmt: skip
+            if not any(o.safe for o in (reaching or opts)):
                 what = "the spray and the bolts" if spray_near_crop else "the bolts"
+                if reaching and any(o.safe for o in opts):
+                    what += " in reach"
                 return None, "withheld_crop", f"{what} would come near a crop's centre"
+            if nozzle_busy:
+                return None, "no_tool", nozzle_busy
             if free:  # a free cylinder, but its lane is beside the weed: no shot on nothing
                 o = free[0]
                 reach = o.rank.radius_mm + self.control.reach_margin_mm
@@ -1108,6 +1146,7 @@ class PredictiveController:
         """Release the memory of a finished object (the tracker no longer knows it)."""
         self._done.discard(object_id)
         self._decisions.pop(object_id, None)
+
         self._counted = {k for k in self._counted if k[1] != object_id}
 
     def decision_of(self, object_id: int) -> ControlDecision | None:

@@ -59,6 +59,7 @@ CASES = {
 IDS = {name: k + 1 for k, name in enumerate(CASES)}
 CROP_OUTSIDE = 50  # a crop beside camera 1's view, hit by a shot: damage all the same
 CROP_INSIDE = 51  # a crop in the scored strip nobody fires at
+CROP_BESIDE = 52  # a crop 12 mm from the withheld weed's stem: that weed is untreatable
 
 
 def pid(name: str) -> int:
@@ -71,7 +72,9 @@ def world(cfg):
     plants += [
         _plant(CROP_OUTSIDE, 1250.0, -185.0, cls="crop", area=2000.0),
         _plant(CROP_INSIDE, 1620.0, -60.0, cls="crop", area=2000.0),
-    ]
+        _plant(CROP_BESIDE, CASES["withheld_crop"][0] + 12.0, CASES["withheld_crop"][1],
+               cls="crop", area=2000.0),
+    ]  # fmt: skip
     scenario = Scenario(
         seed=11,
         distance_m=3.0,
@@ -303,6 +306,11 @@ def test_details_of_the_losses(case):
     w = {o.plant_id: o for o in rep.loss.weeds}
     assert w[pid("withheld_crop")].crop_distance_mm == 8.5
     assert "8.5 mm" in w[pid("withheld_crop")].detail
+    # its stem 12 mm from a crop's: within heart 10 + bolt 5 mm, no shot on it spares the crop
+    assert w[pid("withheld_crop")].crop_stem_mm == pytest.approx(12.0)
+    assert w[pid("withheld_crop")].untreatable
+    assert rep.loss.untreatable() == 1  # the other losses are far from any crop
+    assert not w[pid("no_tool")].untreatable and w[pid("no_tool")].crop_stem_mm > 15.0
     assert w[pid("merged")].merged_into == pid("neighbour")
     assert w[pid("inside_crop")].merged_into == _BASE + CROP_INSIDE
     assert w[pid("inside_crop")].detections == 0
@@ -345,7 +353,7 @@ def test_crop_damage_outside_the_scored_strip(case):
     rep, _, _, _ = case
     assert _BASE + CROP_OUTSIDE not in {p.plant_id for p in rep.plants}  # not in the strip
     cd = rep.crop_damage()
-    assert cd == {"damaged": 1, "total": 2}
+    assert cd == {"damaged": 1, "total": 3}
     assert rep.to_dict()["crop_damage"]["damaged_ids"] == [_BASE + CROP_OUTSIDE]
     # the old figure, crops of the scored strip only, missed it
     assert sum(1 for p in rep.plants if p.cls == "crop" and p.covered) == 0

@@ -16,10 +16,12 @@ from vision.predictive_control import (
     HOLD_MARGIN_MM,
     HYSTERESIS_BEYOND_MM,
     OCCUPANCY_GUARD_MS,
+    CropZone,
     PredictiveController,
     Velocity,
     WeedState,
 )
+from vision.tracker.config import ControlSection
 
 MS = 1_000_000
 S = 1_000_000_000
@@ -221,3 +223,56 @@ def test_a_lane_just_cancelled_is_not_taken_again_in_the_same_step(cfg) -> None:
     msgs = pc.plan(small(1, later, -900.0 - 0.2 * 50, y=10.0), v, now_ns=later)
     assert [m.action for m in msgs] == [Action.CANCEL, Action.ADD]
     assert msgs[1].list == TargetList.FRONT_STAMP
+
+
+def test_a_crop_blocking_the_only_reaching_lane_is_the_reason(cfg) -> None:
+    """A weed whose reaching lane would put the bolt near a crop, with only an out-of-reach lane
+    free, is withheld to protect the crop (it was counted as "no tool free")."""
+    pc = PredictiveController(cfg)  # keep-out 10 + 10 mm
+    # front lane 4 (y = 0.02) on the weed; the rear lanes 22.2 mm off (out of reach); a crop
+    # 18 mm ahead: the front bolt would come ~12 mm from its centre, a rear one ~23 mm
+    crop = CropZone(x_mm=-382.0, y_mm=0.0)
+    assert pc.plan(small(1, 0, -400.0, y=0.0), Velocity(0.2), now_ns=0, crops=[crop]) == []
+    d = pc.decision_of(1)
+    assert d is not None and d.kind == "withheld_crop" and "in reach" in d.detail
+    assert d.crop_distance_mm == pytest.approx(18.0)
+
+
+def test_a_long_spray_that_would_reach_a_crop_is_shortened(cfg) -> None:
+    """A long weed's streak (its length at 0.2 m/s) would reach a crop 45 mm ahead of its
+    centre; the default 30 ms spray on its centre does not: sprayed short, not stamped."""
+    pc = PredictiveController(cfg)
+    w = large(1, 0, -500.0, length=100.0, y=0.0)
+    crop = CropZone(x_mm=-455.0, y_mm=0.0)
+    [m] = pc.plan(w, Velocity(0.2), now_ns=0, crops=[crop])
+    assert m.list == TargetList.SPRAY and m.duration_ms == 30
+    assert pc.counters.sprays_shortened == 1 and pc.counters.sprays_stamped == 0
+    # with no crop near it gets the whole streak
+    [full] = PredictiveController(cfg).plan(w, Velocity(0.2), now_ns=0)
+    assert full.list == TargetList.SPRAY and full.duration_ms == 250  # max_spray_ms
+
+
+def test_the_crop_margin_grows_with_the_travel_left(cfg) -> None:
+    """crop_margin_mm at the tool + crop_margin_per_m_mm per metre of travel left: a shot far
+    from the tools is held back by the wider margin, and planned once the weed is near."""
+    ctl = ControlSection(crop_margin_mm=4.0, crop_margin_per_m_mm=50.0)
+    pc = PredictiveController(cfg, control=ctl)
+    # front lane 4 on the weed; a crop 24 mm to its side: the bolt's edge is ~19 mm from the
+    # crop's centre, above the 10 + 4 mm at the tool, below 10 + 4 + 30 mm at 600 mm of travel
+    def at(t_ms: float) -> WeedState:
+        return small(1, round(t_ms * MS), -400.0 - 0.2 * t_ms, y=0.0)
+
+    crop_dy = 24.0
+    def crops(t_ms: float) -> list[CropZone]:
+        return [CropZone(x_mm=-400.0 - 0.2 * t_ms, y_mm=crop_dy)]
+
+    assert pc.plan(at(0), Velocity(0.2), 0, crops(0)) == []
+    assert pc.decision_of(1).kind == "withheld_crop"  # type: ignore[union-attr]
+    t = 2600.0  # 80 mm before the front rank: 10 + 4 + 4 mm
+    [m] = pc.plan(at(t), Velocity(0.2), round(t * MS), crops(t))
+    assert (m.action, m.list, m.lane) == (Action.ADD, TargetList.FRONT_STAMP, 4)
+    # without the growth term the same shot is planned at once; the margin at the tool alone
+    # decides there
+    flat = PredictiveController(cfg, control=ControlSection(crop_margin_mm=4.0))
+    [m0] = flat.plan(at(0), Velocity(0.2), 0, crops(0))
+    assert m0.action == Action.ADD

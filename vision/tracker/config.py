@@ -83,8 +83,17 @@ class ControlSection(_Strict):
         default=10.0,
         ge=0,
         strict=True,
-        description="tracking uncertainty of a crop's centre: a shot whose footprint would come "
-        "within [tool_choice] crop_heart_radius_mm + this of a tracked crop's centre is withheld",
+        description="uncertainty of a crop's centre at the tool: a shot whose footprint would "
+        "come within [tool_choice] crop_heart_radius_mm + this (+ crop_margin_per_m_mm of the "
+        "travel left) of a tracked crop's centre is withheld",
+    )
+    crop_margin_per_m_mm: float = Field(
+        default=0.0,
+        ge=0,
+        strict=True,
+        description="growth of the crop margin with the travel left to the tool (mm of margin "
+        "per metre): the prediction's lateral error grows with it, and a target planned far "
+        "from the tools is checked again, with less margin, on every re-plan",
     )
 
 
