@@ -1036,6 +1036,12 @@ class PredictiveController:
             self._decide(oid, "planned", now_ns, target_id=new.target_id,
                          detail=f"moved from {prev.list.value} to {new.list.value}")  # fmt: skip
             return out
+        moved_mm = abs(new.t_fire_ns - prev.t_fire_ns) / _NS_PER_MS * velocity.vx_mps
+        if new.lane == prev.lane and moved_mm < c.update_threshold_mm:
+            # the published target still fits: nothing to send, also when the re-plan's fire
+            # time has come a little nearer than the lead time (it used to cancel the spray)
+            self._decide(oid, "planned", now_ns, target_id=prev.target_id, detail=new.list.value)
+            return []
         earliest_ns = now_ns + round(c.min_lead_ms * _NS_PER_MS)
         if new.t_fire_ns < earliest_ns:
             # the re-plan says it should fire sooner than the PLC can take an UPDATE: fire as

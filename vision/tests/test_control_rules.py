@@ -159,6 +159,25 @@ def test_a_replan_whose_fire_time_has_just_passed_fires_as_soon_as_it_can(cfg) -
     assert d is not None and d.kind == "cancelled_no_tool" and "passed" in d.detail
 
 
+def test_a_replan_a_hair_inside_the_lead_time_keeps_a_target_that_still_fits(cfg) -> None:
+    """With freeze_before_fire_ms = min_lead_ms (20 ms) a re-plan 21 ms before the fire time
+    can put the fire time 1-2 ms nearer than the lead: a spray was cancelled for that ("fire
+    time has passed, 1 mm late", 4 of 114 isolated leaves at 0.6 m/s). The published target,
+    off by less than an UPDATE, is kept."""
+    ctl = ControlSection(freeze_before_fire_ms=20.0, min_lead_ms=20.0)
+    v = Velocity(0.6)
+    pc = PredictiveController(cfg, control=ctl)
+    w = large(1, 0, -400.0, length=10.0)  # sprayed: nozzles at -1150 mm
+    [a] = pc.plan(w, v, now_ns=0)
+    assert a.list == TargetList.SPRAY
+    now = a.t_fire_ns - 21 * MS  # not frozen
+    # the weed 1.2 mm farther on than planned: fire 2 ms sooner, 19 ms from now (< 20 ms lead)
+    travelled = 0.6 * (now / MS) + 1.2
+    assert pc.plan(large(1, now, -400.0 - travelled, length=10.0), v, now_ns=now) == []
+    assert pc.target_of(1) is not None and pc.target_of(1).id == a.id  # type: ignore[union-attr]
+    assert pc.decision_of(1).kind == "planned"  # type: ignore[union-attr]
+
+
 def test_a_replan_that_conflicts_only_by_its_own_small_shift_keeps_the_target(cfg) -> None:
     """Weed 2 was planned on the lane 93 ms after weed 1 (free: 90 + 3 ms guard). Weed 1's
     re-plan moves it 1 ms later (0.2 mm: no UPDATE would be sent), which overlaps weed 2 by the
