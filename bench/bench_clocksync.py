@@ -19,10 +19,10 @@ import sys
 import time
 
 from clocksync import ClockSync, ClockSyncConfig
-from gateway.config import DEFAULT_ST
-from gateway.link import ModbusTarget, PlcLink
-from gateway.plcmap import PlcMap
 from gateway.testing import DelayProxy, SoftPlcProcess
+from plclink.config import DEFAULT_ST
+from plclink.link import ModbusTarget, PlcLink
+from plclink.plcmap import PlcMap
 
 logger = logging.getLogger(__name__)
 

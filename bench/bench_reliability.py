@@ -253,8 +253,8 @@ async def _fuzz_gateway(n_targets: int, n_commands: int, seed: int) -> tuple[Tal
     from gateway import messages as m
     from gateway.config import ClockSyncSection, GatewayConfig, GatewaySection
     from gateway.core import Gateway
-    from gateway.link import LinkError, ModbusTarget
     from gateway.testing import FakePlc
+    from plclink.link import LinkError, ModbusTarget
     from sim.inproc_bus import InprocBus
 
     rng = random.Random(seed)
@@ -755,12 +755,12 @@ async def _fault_loop(  # noqa: C901
 ) -> FaultRun:
     import dataclasses
 
-    from clocksync.pc_clock import now_ns
     from demo.closed_loop import FIELD_FORCES, ST_SOURCES
     from gateway import messages as m
     from gateway.config import GatewayConfig
     from gateway.core import Gateway
     from gateway.outcomes import OC_FIRED, OutcomeReader
+    from plclink.pc_clock import now_ns
     from sim.inproc_bus import InprocBus
     from sim.virtual_plc import VirtualSoftPlc
     from unitconfig import load_unit_config
@@ -789,7 +789,7 @@ async def _fault_loop(  # noqa: C901
     run.limit_ms = dict(limits)
     # truth: every outcome the PLC writes to its ring, read after every scan
     ring = plc.handler  # FC3 of the ring through the PLC's own handler
-    from gateway.plcmap import PlcMap
+    from plclink.plcmap import PlcMap
 
     pmap = PlcMap.from_st(gw_cfg.st_paths())
     ring_reg = pmap["OutcomeRing"]

@@ -14,11 +14,12 @@ import sys
 import time
 from dataclasses import dataclass
 
+from clocksync.config import ClockSyncSection
 from clocksync.estimator import EstimatorConfig
 from clocksync.sync import ClockSync, ClockSyncConfig
-from gateway.config import GatewayConfig
-from gateway.link import LinkError, ModbusTarget, PlcLink
-from gateway.plcmap import PlcMap
+from plclink.config import modbus_target, program_st_paths
+from plclink.link import LinkError, ModbusTarget, PlcLink
+from plclink.plcmap import PlcMap
 from unitconfig import ConfigError, load_unit_config
 
 logger = logging.getLogger(__name__)
@@ -113,18 +114,21 @@ def parse_args(argv: list[str] | None = None) -> CliConfig:
     p.add_argument("-v", "--verbose", action="store_true")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if a.verbose else logging.WARNING)
-    unit = GatewayConfig.from_unit_config(load_unit_config(a.config))
-    device_id = a.device_id if a.device_id is not None else unit.modbus.device_id
+    unit = load_unit_config(a.config)
+    unit_target = modbus_target(unit)
+    st_paths = program_st_paths(unit)
+    bound_us = unit.section("clocksync", ClockSyncSection).bound_us
+    device_id = a.device_id if a.device_id is not None else unit_target.device_id
     if a.modbus:
         target = ModbusTarget.parse(a.modbus, device_id=device_id)
     else:
-        target = dataclasses.replace(unit.modbus, device_id=device_id)
+        target = dataclasses.replace(unit_target, device_id=device_id)
     return CliConfig(
         target=target,
-        st_paths=a.st or unit.st_paths(),
+        st_paths=a.st or st_paths,
         duration_s=a.duration,
         period_s=a.period_ms / 1000.0,
-        bound_us=a.bound_us if a.bound_us is not None else unit.clocksync.bound_us,
+        bound_us=a.bound_us if a.bound_us is not None else bound_us,
         as_json=a.json,
     )
 

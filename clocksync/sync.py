@@ -25,10 +25,10 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from clocksync import pc_clock
 from clocksync.estimator import ClockEstimate, Estimator, EstimatorConfig, Exchange
-from gateway.link import LinkError, PlcLink
-from gateway.plcmap import PlcMap, words_to_int
+from plclink import pc_clock
+from plclink.link import LinkError, PlcLink
+from plclink.plcmap import PlcMap, words_to_int
 
 logger = logging.getLogger(__name__)
 
@@ -62,7 +62,7 @@ class ClockSync:
     """Runs exchanges over a :class:`PlcLink` and keeps the :class:`Estimator` up to date.
 
     The PC side of every exchange is the running event loop's clock
-    (:func:`clocksync.pc_clock.now_ns`). ``rng`` draws the first token (default: an unseeded
+    (:func:`plclink.pc_clock.now_ns`). ``rng`` draws the first token (default: an unseeded
     ``random.Random``), so that a restarted gateway does not start from the token it left.
     """
 

@@ -9,7 +9,7 @@ The same code as on the machine: the sidecar (tracker, Bayes, predictive control
 encoding), the gateway (validation, clock conversion, batching, retries, fates, status), clock
 sync (exchanges, estimator), the PLC application in ST with the soft PLC's own Modbus handling.
 Stood in for: the sockets (Zenoh by :class:`sim.inproc_bus.InprocBus`, ``zenoh_latency_us`` per
-sample; Modbus TCP by the in-process transport of :mod:`gateway.link`, ``modbus_rtt_us`` a round
+sample; Modbus TCP by the in-process transport of :mod:`plclink.link`, ``modbus_rtt_us`` a round
 trip), the wall clock (:class:`sim.virtual_loop.VirtualTimeLoop`), the PLC's scan thread (a task
 scanning every 1 ms of virtual time, :class:`sim.virtual_plc.VirtualSoftPlc`) and the threaded
 detection service (the frame-clock mode: a result is released once the classification delay drawn
@@ -41,7 +41,6 @@ from collections.abc import Awaitable, Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-from clocksync.pc_clock import now_ns
 from demo.closed_loop import (
     FIELD_FORCES,
     ST_SOURCES,
@@ -52,6 +51,7 @@ from demo.closed_loop import (
     scenario_fields,
     tail_s,
 )
+from plclink.pc_clock import now_ns
 from unitconfig import UnitConfig
 
 log = logging.getLogger(__name__)

@@ -14,10 +14,10 @@ import zenoh
 
 from gateway.config import GatewayConfig, ZenohSettings
 from gateway.core import Gateway
-from gateway.link import ModbusTarget
-from gateway.plcmap import PlcMap, PlcMapError
 from plc.runtime.diagnostics import CheckError
 from plc.runtime.engine import quiet_gc, set_timer_slack
+from plclink.link import ModbusTarget
+from plclink.plcmap import PlcMap, PlcMapError
 from unitconfig import ConfigError, load_unit_config
 from unitconfig.errors import find_line
 

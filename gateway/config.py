@@ -7,35 +7,24 @@ import json
 import logging
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Annotated, Any
 
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
-from clocksync.estimator import EstimatorConfig
-from clocksync.sync import ClockSyncConfig
-from gateway.link import ModbusTarget
+from clocksync.config import ClockSyncSection
+from plclink.config import PlcProgramKeys, modbus_target, resolve_st_paths
+from plclink.link import ModbusTarget
 
 logger = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_ST = [
-    REPO_ROOT / "plc" / "st_src" / "app",
-    REPO_ROOT / "plc" / "st_src" / "platform" / "softplc",
-]
-"""The PLC application plus the soft PLC's platform adapter (each platform has its own)."""
 
-
-class GatewaySection(BaseModel):
-    """``[gateway]`` of the unit file (every key optional)."""
+class GatewaySection(PlcProgramKeys):
+    """``[gateway]`` of the unit file (every key optional): ``st_paths`` (the PLC program, read
+    by the PLC link's :class:`~plclink.config.PlcProgramKeys`) and the gateway's own keys."""
 
     model_config = ConfigDict(extra="forbid")
 
-    st_paths: list[str] = Field(
-        default_factory=lambda: [str(p) for p in DEFAULT_ST],
-        description="PLC program sources the register addresses are read from (repo-relative ok)",
-    )
     heartbeat_period_ms: float = Field(default=50.0, gt=0, le=100)
     status_period_ms: float = Field(default=100.0, gt=0)
     batch_max: int = Field(default=12, ge=1, le=12)
@@ -78,33 +67,6 @@ class GatewaySection(BaseModel):
     )
 
 
-class ClockSyncSection(BaseModel):
-    """``[clocksync]`` of the unit file (every key optional)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    period_ms: float = Field(default=100.0, gt=0)
-    fast_period_ms: float = Field(default=5.0, gt=0)
-    bound_us: float = Field(default=1000.0, gt=0)
-    window_s: float = Field(default=20.0, gt=0)
-    max_age_s: float = Field(default=1.0, gt=0)
-    step_us: float = Field(default=2000.0, gt=0)
-    subtract_scan_time: bool = True
-
-    def to_config(self) -> ClockSyncConfig:
-        return ClockSyncConfig(
-            period_s=self.period_ms / 1000.0,
-            fast_period_s=self.fast_period_ms / 1000.0,
-            subtract_scan_time=self.subtract_scan_time,
-            estimator=EstimatorConfig(
-                window_s=self.window_s,
-                bound_us=self.bound_us,
-                max_age_s=self.max_age_s,
-                step_us=self.step_us,
-            ),
-        )
-
-
 @dataclass(frozen=True)
 class ZenohSettings:
     mode: str = "peer"
@@ -133,28 +95,15 @@ class GatewayConfig:
     actuator_timing_ms: dict[str, list[int]] | None = None
 
     def st_paths(self) -> list[str]:
-        out = []
-        for p in self.gateway.st_paths:
-            path = Path(p)
-            out.append(str(path if path.is_absolute() else REPO_ROOT / path))
-        return out
+        return resolve_st_paths(self.gateway.st_paths)
 
     @classmethod
     def from_unit_config(cls, cfg: Any) -> GatewayConfig:
         """From a ``unitconfig.UnitConfig`` (endpoints, ``[gateway]``, ``[clocksync]``)."""
-        mb = cfg.endpoints.modbus
         zn = cfg.endpoints.zenoh
         return cls(
             unit=cfg.unit.name,
-            modbus=ModbusTarget(
-                kind=mb.kind,
-                host=mb.host,
-                port=mb.port,
-                device=mb.device,
-                baudrate=mb.baudrate,
-                device_id=mb.device_id,
-                timeout_s=getattr(mb, "timeout_s", 0.2),
-            ),
+            modbus=modbus_target(cfg),
             zenoh=ZenohSettings(zn.mode, list(zn.listen), list(zn.connect), zn.multicast_scouting),
             gateway=cfg.section("gateway", GatewaySection),
             clocksync=cfg.section("clocksync", ClockSyncSection),

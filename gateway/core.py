@@ -37,14 +37,14 @@ from typing import Any
 import zenoh
 
 from clocksync.estimator import ClockEstimate
-from clocksync.pc_clock import now_ns, now_s
 from clocksync.sync import ClockSync
 from gateway import messages as m
 from gateway.config import GatewayConfig
 from gateway.journal import Journal
-from gateway.link import LinkError, PlcLink
 from gateway.outcomes import OutcomeTracker, outcome_pc_ns
-from gateway.plcmap import (
+from plclink.link import LinkError, PlcLink
+from plclink.pc_clock import now_ns, now_s
+from plclink.plcmap import (
     MBX_HEADER_WORDS,
     MBX_MAX_RECORDS,
     MBX_RECORD_WORDS,
@@ -166,7 +166,7 @@ class Counters:
 class Gateway:
     """One unit's gateway. ``await gw.run()`` until cancelled (or ``gw.stop()``).
 
-    Time is the running event loop's clock (:mod:`clocksync.pc_clock`: ``time.monotonic`` on an
+    Time is the running event loop's clock (:mod:`plclink.pc_clock`: ``time.monotonic`` on an
     ordinary loop, simulated time on a virtual-time one). ``rng`` draws the session id, the first
     mailbox sequence number, the first manual-request id, the reconnection jitter and clock
     sync's first token; it defaults to an unseeded ``random.Random`` (a seeded one makes a

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, TypeVar
 
 from gateway import messages as m
-from gateway.plcmap import OUTCOME_RING, PlcMapError, words_to_int
+from plclink.plcmap import OUTCOME_RING, PlcMapError, words_to_int
 
 if TYPE_CHECKING:
     from clocksync.estimator import ClockEstimate
-    from gateway.plcmap import PlcMap
+    from plclink.plcmap import PlcMap
 
 logger = logging.getLogger(__name__)
 

@@ -23,7 +23,7 @@ import threading
 import time
 from typing import Any
 
-from gateway.config import DEFAULT_ST
+from plclink.config import DEFAULT_ST
 
 logger = logging.getLogger(__name__)
 

@@ -25,7 +25,7 @@ from gateway.outcomes import (
     OC_MISSED,
     ring_size,
 )
-from gateway.plcmap import OUTCOME_RING, PlcMap, int_to_words, words_to_int
+from plclink.plcmap import OUTCOME_RING, PlcMap, int_to_words, words_to_int
 
 logger = logging.getLogger(__name__)
 

@@ -9,7 +9,7 @@ machine, and the gateway's clock synchronisation has real work to do.
 
 Modbus: :attr:`VirtualSoftPlc.handler` is the soft PLC's own Modbus application layer
 (``plc.runtime.modbus_pdu.PduHandler``, the one its TCP and RTU servers frame), reached through
-``gateway.link.PlcLink`` with :meth:`VirtualSoftPlc.target` (the in-process transport and its
+``plclink.link.PlcLink`` with :meth:`VirtualSoftPlc.target` (the in-process transport and its
 round-trip latency). A request is served at the instant it arrives, between two scans, as the
 soft PLC serves it under its I/O lock.
 
@@ -31,12 +31,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from clocksync.pc_clock import now_ns
-from gateway.link import ModbusTarget
 from plc.runtime import load
 from plc.runtime.coil_trace import CoilTrace
 from plc.runtime.modbus_pdu import PduHandler
 from plc.runtime.st_testing import declaration_natives
+from plclink.link import ModbusTarget
+from plclink.pc_clock import now_ns
 
 log = logging.getLogger(__name__)
 
@@ -89,7 +89,7 @@ class VirtualSoftPlc:
         self.scans = 0
 
     def target(self, latency_s: float = 150e-6, device_id: int = 1) -> ModbusTarget:
-        """The Modbus target of this PLC for ``gateway.link.PlcLink``: in process, ``latency_s``
+        """The Modbus target of this PLC for ``plclink.link.PlcLink``: in process, ``latency_s``
         round trip (half each way), s."""
         return ModbusTarget(
             kind="inproc", handler=self.handler, latency_s=latency_s, device_id=device_id

@@ -31,9 +31,11 @@ def test_import_layers_hold():
 
 
 def test_a_new_upward_import_breaks_the_layers(tmp_path):
-    """The check bites: a contract file that forbids an import the code has fails."""
+    """The check bites: with clocksync and the PLC link swapped in the layers, clocksync's use of
+    the link points up and the same contract file fails, naming the import."""
     strict = (REPO / ".importlinter").read_text(encoding="utf-8")
-    strict = strict.replace("    clocksync.sync -> gateway.link\n", "")
+    assert "    clocksync\n    plclink\n" in strict
+    strict = strict.replace("    clocksync\n    plclink\n", "    plclink\n    clocksync\n")
     cfg = tmp_path / "strict.ini"
     cfg.write_text(strict, encoding="utf-8")
     run = subprocess.run(
@@ -41,4 +43,4 @@ def test_a_new_upward_import_breaks_the_layers(tmp_path):
         cwd=REPO, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert run.returncode != 0
-    assert "clocksync.sync -> gateway.link" in run.stdout
+    assert "clocksync.sync -> plclink.link" in run.stdout

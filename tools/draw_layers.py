@@ -24,7 +24,9 @@ def layers(config: Path) -> list[list[str]]:
     cp = configparser.ConfigParser()
     cp.read(config, encoding="utf-8")
     raw = cp["importlinter:contract:layers"]["layers"]
-    return [[p.strip() for p in line.split("|")] for line in raw.strip().splitlines() if line.strip()]
+    return [
+        [p.strip() for p in line.split("|")] for line in raw.strip().splitlines() if line.strip()
+    ]
 
 
 def package_imports(packages: list[str]) -> Counter[tuple[str, str]]:

@@ -8,8 +8,8 @@ import asyncio
 import time
 
 from clocksync import ClockSync, ClockSyncConfig, EstimatorConfig
-from gateway.link import ModbusTarget, PlcLink
 from gateway.testing import DelayProxy, FakePlc
+from plclink.link import ModbusTarget, PlcLink
 
 
 async def _sync_for(cs: ClockSync, n: int, period_s: float = 0.005) -> None:

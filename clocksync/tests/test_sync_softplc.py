@@ -18,9 +18,9 @@ import pytest
 
 from clocksync import ClockSync, ClockSyncConfig
 from clocksync.__main__ import main, parse_args
-from gateway.link import ModbusTarget, PlcLink
 from gateway.testing import DelayProxy, SoftPlcProcess
 from gateway.tests.conftest import softplc_map
+from plclink.link import ModbusTarget, PlcLink
 
 OFFSET_US = -123_456_789
 DRIFT_PPM = 50.0

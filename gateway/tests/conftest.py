@@ -14,12 +14,13 @@ from typing import Any
 import pytest
 import zenoh
 
+from clocksync.config import ClockSyncSection
 from gateway import messages as m
-from gateway.config import ClockSyncSection, GatewayConfig, GatewaySection, ZenohSettings
+from gateway.config import GatewayConfig, GatewaySection, ZenohSettings
 from gateway.core import Gateway
-from gateway.link import ModbusTarget
-from gateway.plcmap import PlcMap
 from gateway.testing import FakePlc
+from plclink.link import ModbusTarget
+from plclink.plcmap import PlcMap
 
 
 def free_port() -> int:
@@ -222,7 +223,7 @@ _PMAP: list[PlcMap] = []
 def softplc_map() -> PlcMap:
     """The real application's register map, parsed once per test session (about 1 s)."""
     if not _PMAP:
-        from gateway.config import DEFAULT_ST
+        from plclink.config import DEFAULT_ST
 
         _PMAP.append(PlcMap.from_st([str(p) for p in DEFAULT_ST]))
     return _PMAP[0]

@@ -13,9 +13,9 @@ import pytest
 import zenoh
 
 from gateway import messages as m
-from gateway.link import ModbusTarget
 from gateway.testing import FakePlc, SocatPair
 from gateway.tests.conftest import FateLog, make_config, running_gateway, target, unique_unit, until
+from plclink.link import ModbusTarget
 
 pytestmark = pytest.mark.skipif(
     shutil.which("socat") is None, reason="socat not installed (make apt-test-deps)"

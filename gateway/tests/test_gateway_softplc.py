@@ -15,7 +15,6 @@ import pytest
 import zenoh
 
 from gateway import messages as m
-from gateway.link import ModbusTarget
 from gateway.testing import SocatPair, SoftPlcProcess
 from gateway.tests.conftest import (
     FateLog,
@@ -27,6 +26,7 @@ from gateway.tests.conftest import (
     unique_unit,
     until,
 )
+from plclink.link import ModbusTarget
 
 S = 1_000_000_000
 OFFSET_US = 3_000_000_000

@@ -12,13 +12,14 @@ import contextlib
 
 import zenoh
 
-from gateway.config import ClockSyncSection, GatewayConfig, GatewaySection, ZenohSettings
+from clocksync.config import ClockSyncSection
+from gateway.config import GatewayConfig, GatewaySection, ZenohSettings
 from gateway.core import Gateway
-from gateway.link import ModbusTarget
 from gateway.testing import FakePlc
 from hmi.bridge import zenoh_config
 from hmi.tests.fake_gateway import free_port
 from hmi.tests.harness import rig, wait_state
+from plclink.link import ModbusTarget
 
 MANUAL_KIND_NOZZLE = 2  # ManualRequest[1] for a nozzle pulse (docs/plc-interface.md)
 

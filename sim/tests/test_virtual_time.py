@@ -6,7 +6,7 @@ import asyncio
 
 import pytest
 
-from clocksync.pc_clock import now_ns
+from plclink.pc_clock import now_ns
 from sim.inproc_bus import InprocBus, key_matches
 from sim.virtual_loop import VirtualTimeLimit, VirtualTimeLoop, VirtualTimeStuck, run
 
@@ -104,8 +104,8 @@ def st_sources() -> list:
 def test_soft_plc_scans_on_the_loop_clock_and_serves_modbus_in_process(st_sources) -> None:
     """The real application: one scan per ms exactly, PLC clock = offset + (1 + drift) * t,
     requests through PlcLink answered a round trip later by the soft PLC's PduHandler."""
-    from gateway.link import LinkError, PlcLink
-    from gateway.plcmap import PlcMap, words_to_int
+    from plclink.link import LinkError, PlcLink
+    from plclink.plcmap import PlcMap, words_to_int
     from sim.virtual_plc import VirtualSoftPlc
 
     pmap = PlcMap.from_st([str(p) for p in st_sources])

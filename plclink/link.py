@@ -27,7 +27,7 @@ from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.exceptions import ModbusException
 from pymodbus.framer import FramerType
 
-from clocksync.pc_clock import now_ns
+from plclink.pc_clock import now_ns
 
 logger = logging.getLogger(__name__)
 

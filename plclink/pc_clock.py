@@ -1,7 +1,7 @@
-"""The PC clock of the gateway and of clock sync: the running asyncio event loop's clock.
+"""The PC clock of the PLC link, the gateway and clock sync: the running event loop's clock.
 
-Every stamp the gateway and :mod:`clocksync.sync` take (receipt of a target, the bracket of a
-clock exchange, a fate, a status message, the pacing of the mailbox) comes from
+Every stamp the link, the gateway and :mod:`clocksync.sync` take (receipt of a target, the
+bracket of a clock exchange, a fate, a status message, the pacing of the mailbox) comes from
 ``asyncio.get_running_loop().time()``. On an ordinary event loop that *is* ``time.monotonic()``
 (``asyncio.BaseEventLoop.time``), so a live gateway keeps the machine's monotonic clock, the same
 clock in every process of the machine. On a virtual-time loop (:mod:`simclock`) the same code

@@ -1,4 +1,4 @@
-"""The gateway's lean Modbus TCP master (gateway.link): framing against the fake PLC, and that a
+"""The gateway's lean Modbus TCP master (plclink.link): framing against the fake PLC, and that a
 failure (exception answer, wrong transaction id, timeout) raises LinkError and closes the
 connection, so a late answer is never taken for the next request's."""
 
@@ -9,8 +9,8 @@ import struct
 
 import pytest
 
-from gateway.link import LinkError, ModbusTarget, PlcLink
 from gateway.testing import FakePlc
+from plclink.link import LinkError, ModbusTarget, PlcLink
 
 
 def test_requests_against_the_fake_plc() -> None:
