@@ -19,10 +19,11 @@ import sys
 import time
 
 from clocksync import ClockSync, ClockSyncConfig
-from gateway.testing import DelayProxy, SoftPlcProcess
 from plclink.config import DEFAULT_ST
 from plclink.link import ModbusTarget, PlcLink
 from plclink.plcmap import PlcMap
+from testkit.links import DelayProxy
+from testkit.softplc import SoftPlcProcess
 
 logger = logging.getLogger(__name__)
 

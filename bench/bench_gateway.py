@@ -2,7 +2,7 @@
 with p50/p99 latency, on loopback TCP.
 
 Three processes, as deployed: the soft PLC running the real application (1 ms scan,
-``gateway.softplc_harness``, inputs forced so AUTO is allowed), ``python -m gateway``, and this
+``testkit.softplc``, inputs forced so AUTO is allowed), ``python -m gateway``, and this
 process publishing ``TargetMessage``s on Zenoh and timing the ``FateMessage`` that reports the
 PLC's answer. Each target is an ADD, round robin over the 3 lists and 9 lanes, fire times 0.3-1.1 s
 ahead. The PLC answers every record (its result code is the acknowledgement); it can accept only
@@ -32,7 +32,7 @@ import zenoh
 
 from gateway import messages as m
 from gateway.config import ZenohSettings
-from gateway.testing import SoftPlcProcess
+from testkit.softplc import SoftPlcProcess
 
 logger = logging.getLogger(__name__)
 

@@ -253,9 +253,9 @@ async def _fuzz_gateway(n_targets: int, n_commands: int, seed: int) -> tuple[Tal
     from gateway import messages as m
     from gateway.config import ClockSyncSection, GatewayConfig, GatewaySection
     from gateway.core import Gateway
-    from gateway.testing import FakePlc
     from plclink.link import LinkError, ModbusTarget
     from sim.inproc_bus import InprocBus
+    from testkit.fake_plc import FakePlc
 
     rng = random.Random(seed)
     plc = FakePlc()

@@ -200,8 +200,8 @@ def _server_cpu_per_request() -> tuple[float, float, float]:
     """CPU of the soft PLC process per FC 23 request (the gateway's batch write + result read:
     24 registers written, 14 read), over a raw socket: (CPU us per request above the idle rate,
     round trip median us, p99 us). The process runs the real application on the wall clock
-    (1 ms task, ``gateway.softplc_harness``); the write goes to a word it does not use."""
-    from gateway.testing import SoftPlcProcess
+    (1 ms task, ``testkit.softplc``); the write goes to a word it does not use."""
+    from testkit.softplc import SoftPlcProcess
 
     with SoftPlcProcess(auto_inputs=False) as plc:
         pid = plc.proc.pid

@@ -8,8 +8,9 @@ import asyncio
 import time
 
 from clocksync import ClockSync, ClockSyncConfig, EstimatorConfig
-from gateway.testing import DelayProxy, FakePlc
 from plclink.link import ModbusTarget, PlcLink
+from testkit.fake_plc import FakePlc
+from testkit.links import DelayProxy
 
 
 async def _sync_for(cs: ClockSync, n: int, period_s: float = 0.005) -> None:

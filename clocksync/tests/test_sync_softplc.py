@@ -18,9 +18,10 @@ import pytest
 
 from clocksync import ClockSync, ClockSyncConfig
 from clocksync.__main__ import main, parse_args
-from gateway.testing import DelayProxy, SoftPlcProcess
 from gateway.tests.conftest import softplc_map
 from plclink.link import ModbusTarget, PlcLink
+from testkit.links import DelayProxy
+from testkit.softplc import SoftPlcProcess
 
 OFFSET_US = -123_456_789
 DRIFT_PPM = 50.0

@@ -18,9 +18,9 @@ from clocksync.config import ClockSyncSection
 from gateway import messages as m
 from gateway.config import GatewayConfig, GatewaySection, ZenohSettings
 from gateway.core import Gateway
-from gateway.testing import FakePlc
 from plclink.link import ModbusTarget
 from plclink.plcmap import PlcMap
+from testkit.fake_plc import FakePlc
 
 
 def free_port() -> int:

@@ -11,7 +11,6 @@ import zenoh
 
 from gateway import messages as m
 from gateway.journal import Journal
-from gateway.testing import FakePlc
 from gateway.tests.conftest import (
     FateLog,
     fake_plc_rig,
@@ -22,6 +21,7 @@ from gateway.tests.conftest import (
     unique_unit,
     until,
 )
+from testkit.fake_plc import FakePlc
 
 S = 1_000_000_000
 

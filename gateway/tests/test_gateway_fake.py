@@ -1,4 +1,4 @@
-"""Gateway behaviour against the fake PLC (gateway.testing.FakePlc), where faults come on cue:
+"""Gateway behaviour against the fake PLC (testkit.fake_plc.FakePlc), where faults come on cue:
 lost answers, slow answers, restarts, dropped connections, bad and reordered messages."""
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ import pytest
 import zenoh
 
 from gateway import messages as m
-from gateway.testing import DelayProxy, FakePlc
 from gateway.tests.conftest import FateLog, make_config, running_gateway, target, unique_unit, until
+from testkit.fake_plc import FakePlc
+from testkit.links import DelayProxy
 
 S = 1_000_000_000
 

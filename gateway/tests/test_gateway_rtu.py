@@ -13,9 +13,10 @@ import pytest
 import zenoh
 
 from gateway import messages as m
-from gateway.testing import FakePlc, SocatPair
 from gateway.tests.conftest import FateLog, make_config, running_gateway, target, unique_unit, until
 from plclink.link import ModbusTarget
+from testkit.fake_plc import FakePlc
+from testkit.links import SocatPair
 
 pytestmark = pytest.mark.skipif(
     shutil.which("socat") is None, reason="socat not installed (make apt-test-deps)"

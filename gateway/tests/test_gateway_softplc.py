@@ -15,7 +15,6 @@ import pytest
 import zenoh
 
 from gateway import messages as m
-from gateway.testing import SocatPair, SoftPlcProcess
 from gateway.tests.conftest import (
     FateLog,
     enter_auto,
@@ -27,6 +26,8 @@ from gateway.tests.conftest import (
     until,
 )
 from plclink.link import ModbusTarget
+from testkit.links import SocatPair
+from testkit.softplc import SoftPlcProcess
 
 S = 1_000_000_000
 OFFSET_US = 3_000_000_000
@@ -354,7 +355,7 @@ def test_slow_link_to_the_soft_plc_never_fires_on_a_bad_clock(
     """The real PLC behind a link that answers in 8-24 ms: every request still works, but the
     clock cannot be bracketed well enough, so ClockSyncValid stays 0, the PLC refuses AUTO, and
     the targets are dropped and reported (expired) - none reaches a list."""
-    from gateway.testing import DelayProxy
+    from testkit.links import DelayProxy
 
     a, b = zenoh_pair
     pmap = softplc_map()

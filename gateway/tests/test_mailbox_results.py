@@ -14,8 +14,8 @@ import time
 import zenoh
 
 from gateway import messages as m
-from gateway.testing import FakeEntry
 from gateway.tests.conftest import fake_plc_rig, target, until
+from testkit.fake_plc import FakeEntry
 
 S = 1_000_000_000
 

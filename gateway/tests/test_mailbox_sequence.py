@@ -6,8 +6,8 @@ from __future__ import annotations
 import zenoh
 
 from gateway.core import Gateway
-from gateway.testing import FakePlc
 from gateway.tests.conftest import make_config, unique_unit
+from testkit.fake_plc import FakePlc
 
 
 def test_sequence_wraps_from_65535_to_1_never_0(

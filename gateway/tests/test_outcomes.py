@@ -25,8 +25,8 @@ from gateway.outcomes import (
     outcome_pc_ns,
     ring_size,
 )
-from gateway.testing import FakePlc
 from plclink.plcmap import OUTCOME_RING, int_to_words
+from testkit.fake_plc import FakePlc
 
 SIZE = 15
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from gateway.messages import Fate, FateMessage
-from hmi.tests.harness import Rig
+from testkit.hmi_rig import Rig
 
 
 async def technician_session(r: Rig) -> None:

@@ -8,8 +8,8 @@ import logging
 from pathlib import Path
 
 from hmi.tests.browser import DevToolsPage
-from hmi.tests.harness import password_of, rig, wait_state
 from hmi.tests.scenes import technician_session
+from testkit.hmi_rig import password_of, rig, wait_state
 
 logger = logging.getLogger(__name__)
 

@@ -30,7 +30,7 @@ from hmi.accounts import (
     verify_password,
 )
 from hmi.server import CSRF_HEADER, HmiServer, HmiSettings
-from hmi.tests.harness import TEST_ST_DIR, password_of, rig, write_test_accounts
+from testkit.hmi_rig import TEST_ST_DIR, password_of, rig, write_test_accounts
 
 PULSE = {"payload": {"kind": "pulse_nozzle", "index": 3, "pulse_ms": 40}}
 

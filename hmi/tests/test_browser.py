@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from hmi.tests.browser import CHROMIUM, DevToolsPage
-from hmi.tests.harness import password_of, rig, wait_state
 from hmi.tests.scenes import technician_session
+from testkit.hmi_rig import password_of, rig, wait_state
 
 pytestmark = pytest.mark.skipif(
     not CHROMIUM.exists(),

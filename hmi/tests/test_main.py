@@ -14,8 +14,8 @@ import urllib.request
 from pathlib import Path
 
 from hmi.accounts import Role, verify_password
-from hmi.tests.fake_gateway import FakeGateway, free_port
-from hmi.tests.harness import TEST_ST_DIR, WAIT_S
+from testkit.fake_gateway import FakeGateway, free_port
+from testkit.hmi_rig import TEST_ST_DIR, WAIT_S
 
 REPO = Path(__file__).resolve().parents[2]
 PASSWORD = "first-run-password"

@@ -8,8 +8,8 @@ from pathlib import Path
 
 from gateway.messages import Fate, FateMessage, ManualCommand, key_status
 from hmi.access import RateLimit
-from hmi.tests.fake_gateway import MODE_AUTO
-from hmi.tests.harness import rig, wait_state
+from testkit.fake_gateway import MODE_AUTO
+from testkit.hmi_rig import rig, wait_state
 
 
 def _live(s: dict) -> bool:

@@ -19,7 +19,7 @@ from hmi.names import (
 )
 from hmi.server import HmiSettings, read_reply
 from hmi.state import UnitView
-from hmi.tests.harness import TEST_ST_DIR
+from testkit.hmi_rig import TEST_ST_DIR
 from unitconfig import DEFAULT_CONFIG_PATH, ConfigError
 
 

@@ -15,11 +15,11 @@ import zenoh
 from clocksync.config import ClockSyncSection
 from gateway.config import GatewayConfig, GatewaySection, ZenohSettings
 from gateway.core import Gateway
-from gateway.testing import FakePlc
 from hmi.bridge import zenoh_config
-from hmi.tests.fake_gateway import free_port
-from hmi.tests.harness import rig, wait_state
 from plclink.link import ModbusTarget
+from testkit.fake_gateway import free_port
+from testkit.fake_plc import FakePlc
+from testkit.hmi_rig import rig, wait_state
 
 MANUAL_KIND_NOZZLE = 2  # ManualRequest[1] for a nozzle pulse (docs/plc-interface.md)
 

@@ -9,8 +9,8 @@ import struct
 
 import pytest
 
-from gateway.testing import FakePlc
 from plclink.link import LinkError, ModbusTarget, PlcLink
+from testkit.fake_plc import FakePlc
 
 
 def test_requests_against_the_fake_plc() -> None:

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gateway.testing import fake_located
 from gateway.tests.conftest import softplc_map
 from plclink.plcmap import REQUIRED, PlcMap, PlcMapError, int_to_words, words_to_int
+from testkit.fake_plc import fake_located
 
 
 def test_addresses_from_the_application() -> None:

@@ -1,5 +1,6 @@
-"""``python -m gateway.softplc_harness``: the real soft PLC running the real PLC application, in a
-process of its own, for the gateway's and clocksync's tests and benchmarks.
+"""``python -m testkit.softplc``: the real soft PLC running the real PLC application, in a
+process of its own, for the gateway's and clocksync's tests and benchmarks;
+:class:`SoftPlcProcess` starts it as a child process and talks to it.
 
 It loads the program (plc/st_src/app + platform/softplc), serves Modbus TCP on 127.0.0.1 (a free
 port) and/or RTU on a device, scans on the wall clock, and tells its parent the truth about the
@@ -55,9 +56,128 @@ def _parse_value(text: str) -> Any:
     return int(text)
 
 
+class SoftPlcProcess:
+    """The real soft PLC (``python -m testkit.softplc``) as a child process.
+
+    ``truth`` holds (PC monotonic ns, PLC clock us) pairs; :meth:`true_plc_us` interpolates.
+    The child stops by itself when this object is closed (its stdin ends).
+    """
+
+    def __init__(
+        self,
+        clock_offset_us: int = 0,
+        clock_drift_ppm: float = 0.0,
+        port: int = 0,
+        rtu: str | None = None,
+        auto_inputs: bool = True,
+        tcp: bool = True,
+    ) -> None:
+        import subprocess
+        import sys
+
+        cmd = [sys.executable, "-m", "testkit.softplc"]
+        if tcp:
+            cmd += ["--tcp", "--port", str(port)]
+        if rtu:
+            cmd += ["--rtu", rtu]
+        cmd += [
+            "--clock-offset-us",
+            str(clock_offset_us),
+            "--clock-drift-ppm",
+            str(clock_drift_ppm),
+        ]
+        if auto_inputs:
+            cmd.append("--auto-inputs")
+        self.cmd = cmd
+        self.clock_offset_us = clock_offset_us
+        self.clock_drift_ppm = clock_drift_ppm
+        import tempfile
+
+        self._stderr = tempfile.TemporaryFile(mode="w+")
+        self.proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            text=True,
+            bufsize=1,
+        )
+        ready = self._reply()
+        if ready.get("event") != "ready":
+            raise RuntimeError(f"soft PLC harness did not start: {ready}")
+        self.port: int = ready["port"] or 0
+        self.truth: list[list[int]] = ready["truth"]
+
+    def _reply(self) -> dict:
+        import json
+
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if not line:
+            self.proc.wait(timeout=5)
+            self._stderr.seek(0)
+            tail = "".join(self._stderr.readlines()[-12:])
+            raise RuntimeError(
+                f"soft PLC harness exited (code {self.proc.poll()}): {' '.join(self.cmd)}\n{tail}"
+            )
+        return json.loads(line)
+
+    def _ask(self, text: str) -> dict:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(text + "\n")
+        self.proc.stdin.flush()
+        return self._reply()
+
+    def refresh_truth(self) -> None:
+        self.truth = self.truth + self._ask("truth")["truth"]
+
+    def true_plc_us(self, pc_ns: int) -> float:
+        """The PLC clock at PC monotonic ``pc_ns``: the runtime's clock is exactly
+        ``offset + (1 + drift) * (t - t_start)``; the pairs give ``t_start``."""
+        import statistics
+
+        k = 1.0 + self.clock_drift_ppm * 1e-6
+        t_start = statistics.median(
+            t - (p - self.clock_offset_us) / k * 1000.0 for t, p in self.truth
+        )
+        return self.clock_offset_us + k * (pc_ns - t_start) / 1000.0
+
+    def force(self, name: str, value: object) -> None:
+        self._ask(f"force {name} {str(value).lower()}")
+
+    def get(self, name: str) -> object:
+        return self._ask(f"dump {name}")["value"]
+
+    def kill(self) -> None:
+        """SIGKILL: the PLC dies without a goodbye."""
+        self.proc.kill()
+        self.proc.wait()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                assert self.proc.stdin is not None
+                self.proc.stdin.close()
+                self.proc.wait(timeout=5)
+            except (OSError, ValueError):
+                pass
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        self._stderr.close()
+
+    def __enter__(self) -> SoftPlcProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m gateway.softplc_harness", description=__doc__.splitlines()[0]
+        prog="python -m testkit.softplc", description=__doc__.splitlines()[0]
     )
     p.add_argument("--st", action="append", help="PLC sources (default: app + platform/softplc)")
     p.add_argument("--tcp", action="store_true", help="serve Modbus TCP on a free 127.0.0.1 port")

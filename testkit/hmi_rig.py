@@ -15,9 +15,9 @@ import aiohttp
 
 from hmi.accounts import Account, AccountStore, Role, hash_password
 from hmi.server import CSRF_HEADER, HmiServer, HmiSettings
-from hmi.tests.fake_gateway import FakeGateway, free_port
+from testkit.fake_gateway import FakeGateway, free_port
 
-TEST_ST_DIR = Path(__file__).resolve().parent / "data" / "st_src"
+TEST_ST_DIR = Path(__file__).resolve().parent / "data" / "hmi_st_src"
 WAIT_S = 15.0
 """Upper bound of every wait for an event (a failing test fails after this, a passing one never
 waits for it)."""

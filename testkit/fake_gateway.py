@@ -9,8 +9,8 @@ is recorded for the tests to inspect.
 
 Run alone to look at the page::
 
-    python -m hmi.tests.fake_gateway --listen tcp/127.0.0.1:7447 --unit unit1
-    python -m hmi --unit unit1 --zenoh-connect tcp/127.0.0.1:7447 --st-dir hmi/tests/data/st_src
+    python -m testkit.fake_gateway --listen tcp/127.0.0.1:7447 --unit unit1
+    python -m hmi --unit unit1 --zenoh-connect tcp/127.0.0.1:7447 --st-dir testkit/data/hmi_st_src
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from hmi.bridge import zenoh_config
 
 logger = logging.getLogger(__name__)
 
-# Values of the test enumeration hmi/tests/data/st_src/E_ManualResult.st
+# Values of the test enumeration testkit/data/hmi_st_src/E_ManualResult.st
 MR_ACCEPTED, MR_NOT_MANUAL, MR_MOVING, MR_PENDING, MR_PULSE_BOUNDS = 1, 2, 3, 4, 5
 MAX_PULSE_MS = 1000
 MODE_SAFE, MODE_AUTO, MODE_MANUAL = 0, 1, 2

@@ -1,0 +1,8 @@
+"""The test wing's doubles and harnesses, shared by the tests and benchmarks of every part;
+production code never imports it (``.importlinter``).
+
+- :mod:`testkit.fake_plc`: a fake PLC speaking the mailbox protocol, with faults on cue.
+- :mod:`testkit.links`: link doubles (an RTU pseudo-terminal pair, a delaying TCP proxy).
+- :mod:`testkit.softplc`: the real soft PLC on the real application in a child process
+  (``python -m testkit.softplc``).
+"""
