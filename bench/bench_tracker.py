@@ -79,9 +79,10 @@ def _alignment_ms(cfg: Any, repeats: int = 200) -> float:
 
 def _sidecar_hits(cfg: Any) -> dict[str, float]:
     from sim import Scenario, World
+    from sim.tracker_eval import score_targets
+    from sim.truth_detector import TruthDetector
     from vision.delays import DelayInjector
     from vision.sidecar import Sidecar
-    from vision.tracker.sim_eval import TruthDetector, score_targets
 
     sc = Scenario.model_validate(
         {"seed": 5, "distance_m": 1.8, "scale": 0.25, "weed_density_per_m2": 40,
@@ -103,8 +104,8 @@ def _sidecar_hits(cfg: Any) -> dict[str, float]:
 
 
 def main() -> list[dict]:
+    from sim.tracker_eval import BASELINE_SEQUENCE, run_baseline_sequence
     from unitconfig import load_unit_config
-    from vision.tracker.sim_eval import BASELINE_SEQUENCE, run_baseline_sequence
 
     cfg = load_unit_config()
     full = _estimator_ms(cfg, 1.0, repeats=5)
@@ -126,10 +127,10 @@ def main() -> list[dict]:
     seq = f"sim seed {BASELINE_SEQUENCE['seed']}, {BASELINE_SEQUENCE['distance_m']} m at 0.4 m/s, scale 0.25"
     out += [
         {"name": "tracker intra-camera RMSE (weeds)", "value": round(res["intra_rmse_px"], 2),
-         "unit": "px (full res)", "command": "python -m vision.tracker.sim_eval --write-baseline",
+         "unit": "px (full res)", "command": "python -m sim.tracker_eval --write-baseline",
          "note": f"{seq}; paper: ~2 px; {res['intra_samples']} samples"},
         {"name": "tracker hand-over RMSE", "value": round(res["handover_rmse_px"], 2),
-         "unit": "px (full res)", "command": "python -m vision.tracker.sim_eval --write-baseline",
+         "unit": "px (full res)", "command": "python -m sim.tracker_eval --write-baseline",
          "note": f"{seq}; {res['handovers']} hand-overs; before alignment "
                  f"{res['pre_handover_rmse_px']:.1f} px"},
         {"name": "tracker per-frame cost in the pass", "value": round(res["frame_ms_mean"], 2),

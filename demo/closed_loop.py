@@ -304,8 +304,8 @@ def run(cfg: UnitConfig, opts: DemoOptions) -> dict[str, Any]:
     from gateway.messages import key_cmd, key_fates, key_status
     from sim import Scenario, World
     from sim.actuators import OutputTransition
+    from sim.sidecar import make_detector
     from vision.sidecar import main as sidecar_main
-    from vision.sidecar import make_detector
     from vision.trace import PassTrace
 
     opts = replace(opts, clock="wall")

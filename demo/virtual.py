@@ -156,8 +156,9 @@ async def _closed_loop(
     from sim import Scenario, World
     from sim.actuators import OutputTransition
     from sim.inproc_bus import InprocBus
+    from sim.sidecar import make_detector
     from sim.virtual_plc import VirtualSoftPlc
-    from vision.sidecar import Sidecar, make_detector
+    from vision.sidecar import Sidecar
     from vision.trace import Observers, PassTrace
 
     out = Path(opts.out_dir)

@@ -56,9 +56,9 @@ def tracking_points(quick: bool = False) -> list[TrackingPoint]:
 def run_point(p: TrackingPoint, config_path: str | None, scale: float) -> dict[str, Any]:
     """Run one tracking pass; returns the point with its figures."""
     from sim import Scenario, World
+    from sim.tracker_eval import evaluate
     from unitconfig import load_unit_config
     from vision.tracker.config import TrackerConfig
-    from vision.tracker.sim_eval import evaluate
 
     cfg = load_unit_config(config_path)
     sc = Scenario.model_validate(

@@ -5,8 +5,9 @@
 
 :class:`Sidecar` is the pipeline object: give it every frame (``process``), it returns and
 publishes the target messages (ADD, UPDATE, CANCEL; ``gateway.messages.TargetMessage``) on
-``weeder/<unit>/targets``. ``python -m vision.sidecar`` runs it on a camera source (the simulator
-live, or a replayed recording) with a Zenoh session from the unit configuration.
+``weeder/<unit>/targets``. ``python -m vision.sidecar`` runs it on a camera source (the unit's
+cameras, or a replayed recording) with a Zenoh session from the unit configuration;
+``python -m sim.sidecar`` runs the same on the simulator's cameras (and its truth detector).
 
 Detection runs in one of two modes. ``threaded`` hands camera-1 frames to the asynchronous
 :class:`vision.detection_service.DetectionService` (live cameras: the labels arrive when they
@@ -61,8 +62,8 @@ from gateway.messages import (
 from vision.delays import DelayInjector
 from vision.detection import FrameDetections
 from vision.predictive_control import PredictiveController
+from vision.sensors import feed_sensors
 from vision.tracker.config import TrackerConfig
-from vision.tracker.sim_eval import TruthDetector, feed_sensors
 from vision.tracker.tracker import Tracker
 
 logger = logging.getLogger(__name__)
@@ -311,43 +312,28 @@ def zenoh_config(endpoint: Any, listen: list[str] | None = None, connect: list[s
 
 
 def make_detector(kind: str, unit_config: Any, label_flip: float = 0.05) -> Any:
-    """The plant detector ``kind``: ``model`` (the unit's ONNX model) or ``truth`` (the
-    simulator's plants, each label swapped with probability ``label_flip``, which exercises the
-    Bayes filter; 0 takes detection out of the picture altogether)."""
-    if kind == "truth":
-        logger.warning("detector 'truth' reads the simulator's ground truth: tests only")
-        return TruthDetector(label_flip=label_flip)
+    """The plant detector ``kind``: ``model`` (the unit's ONNX model). The simulator's truth
+    detector (``truth``) is ``sim.sidecar.make_detector``'s; ``label_flip`` is its parameter and
+    unused here."""
     if kind == "model":
         from vision.detector import Detector
 
         return Detector.from_unit_config(unit_config)
-    raise ValueError(f"detector = {kind!r}: expected 'model' or 'truth'")
+    raise ValueError(f"detector = {kind!r}: expected 'model'")
 
 
 def open_source(args: argparse.Namespace, unit_config: Any) -> tuple[Any, float]:
-    """(camera source, image scale) for ``--source sim``, ``replay`` or ``camera`` (the unit
-    file's ``[camera_source]``: OpenCV or GenICam cameras, docs/cameras.md)."""
+    """(camera source, image scale) for ``--source replay`` or ``camera`` (the unit file's
+    ``[camera_source]``: OpenCV or GenICam cameras, docs/cameras.md). The simulator's cameras
+    (``--source sim``) are ``sim.sidecar.open_source``'s."""
     if args.source == "camera":
         from cameras.config import open_camera_source
 
         src = open_camera_source(unit_config, cti=args.gentl_cti)
         logger.info("camera source: %s, cameras %s", type(src).__name__, src.camera_ids)
         return src, 1.0
-    if args.source == "sim":
-        from sim import Scenario, World
-
-        raw: dict[str, Any] = {
-            "seed": args.seed,
-            "distance_m": args.distance_m,
-            "scale": args.scale,
-        }
-        if args.speed_mps is not None:
-            raw["speed"] = {"kind": "constant", "speed_mps": args.speed_mps}
-        if args.t0 == "now":
-            raw["t0_ns"] = time.monotonic_ns()
-        scenario = Scenario.model_validate(raw)
-        logger.info("camera source: simulator %s", scenario.model_dump_json())
-        return World(unit_config, scenario), args.scale
+    if args.source != "replay":
+        raise ValueError(f"--source {args.source!r}: expected 'replay' or 'camera'")
     try:
         from cameras.recording import ReplaySource  # type: ignore[import-not-found]
     except ImportError as exc:
@@ -457,14 +443,29 @@ def main(
     return counters
 
 
-def cli(argv: list[str] | None = None) -> int:
+@dataclass(frozen=True)
+class CliKinds:
+    """What a sidecar entry point offers: its program name, camera sources and detectors (the
+    first of each is the default), the functions that open them and a hook adding its own flags.
+    ``python -m vision.sidecar`` has the unit's cameras, replay and the model;
+    ``python -m sim.sidecar`` adds the simulator's cameras and truth detector."""
+
+    prog: str = "python -m vision.sidecar"
+    sources: tuple[str, ...] = ("camera", "replay")
+    detectors: tuple[str, ...] = ("model",)
+    open_source: Callable[[argparse.Namespace, Any], tuple[Any, float]] = open_source
+    make_detector: Callable[[str, Any], Any] = make_detector
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
+    check_arguments: Callable[[argparse.ArgumentParser, argparse.Namespace], None] | None = None
+
+
+def cli(argv: list[str] | None = None, kinds: CliKinds | None = None) -> int:
     from unitconfig import ConfigError, load_unit_config
 
-    ap = argparse.ArgumentParser(
-        prog="python -m vision.sidecar", description=__doc__.split("\n\n")[0]
-    )
+    kinds = kinds or CliKinds()
+    ap = argparse.ArgumentParser(prog=kinds.prog, description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", help="unit configuration file (default: the embedded one)")
-    ap.add_argument("--source", choices=("sim", "replay", "camera"), default="sim",
+    ap.add_argument("--source", choices=kinds.sources, default=kinds.sources[0],
                     help="camera: the real cameras of the unit file's [camera_source]")  # fmt: skip
     ap.add_argument("--gentl-cti", action="append",
                     help="GenTL producer (.cti) of the camera vendor, for GenICam cameras "
@@ -473,21 +474,16 @@ def cli(argv: list[str] | None = None) -> int:
                     help="write the field log of the pass into DIR (the unit file's [fieldlog] "
                     "table for GNSS and images; docs/fieldlog.md)")  # fmt: skip
     ap.add_argument("--recording", help="recording to replay (--source replay)")
-    ap.add_argument("--seed", type=int, default=1, help="simulator seed")
-    ap.add_argument("--distance-m", type=float, default=3.0, help="simulated pass length")
-    ap.add_argument("--speed-mps", type=float, default=None, help="constant simulated speed")
     ap.add_argument("--scale", type=float, default=0.5, help="image scale of the source")
-    ap.add_argument("--t0", choices=("now", "zero"), default="now",
-                    help="simulated exposure stamps start at the PC monotonic clock or at 1 s")  # fmt: skip
-    ap.add_argument("--detector", choices=("model", "truth"), default="model")
+    if kinds.add_arguments is not None:
+        kinds.add_arguments(ap)
+    ap.add_argument("--detector", choices=kinds.detectors, default=kinds.detectors[0])
     ap.add_argument("--detection", choices=("frame-clock", "threaded"), default="frame-clock")
     ap.add_argument("--clock", choices=("frame", "monotonic"), default="frame")
     ap.add_argument("--listen", action="append", help="override: Zenoh locator to listen on")
     ap.add_argument("--connect", action="append", help="override: Zenoh locator to connect to")
     ap.add_argument("--wait-subscriber-s", type=float, default=0.0,
                     help="wait this long for a subscriber of the targets before starting")  # fmt: skip
-    ap.add_argument("--realtime", action="store_true",
-                    help="pace the frames to the PC monotonic clock (with --t0 now)")  # fmt: skip
     ap.add_argument("--log-level", default="INFO")
     args = ap.parse_args(argv)
     logging.basicConfig(
@@ -500,13 +496,13 @@ def cli(argv: list[str] | None = None) -> int:
         return 2
     if args.source == "replay" and not args.recording:
         ap.error("--source replay needs --recording PATH")
-    if args.realtime and (args.source != "sim" or args.t0 != "now"):
-        ap.error("--realtime needs --source sim --t0 now (stamps on the PC monotonic clock)")
+    if kinds.check_arguments is not None:
+        kinds.check_arguments(ap, args)
     try:
         cfg.section("tracker", TrackerConfig)  # a bad [tracker] table: one clear message
         conf = zenoh_config(cfg.endpoints.zenoh, args.listen, args.connect)
-        source, scale = open_source(args, cfg)
-        detector = make_detector(args.detector, cfg)
+        source, scale = kinds.open_source(args, cfg)
+        detector = kinds.make_detector(args.detector, cfg)
     except (ConfigError, ValueError, OSError) as exc:  # OSError: a camera that cannot be opened
         logger.error("%s", exc)
         return 2
@@ -525,7 +521,7 @@ def cli(argv: list[str] | None = None) -> int:
     try:
         counters = main(
             cfg, source, scale, detector, conf, args.detection, args.clock,
-            args.wait_subscriber_s, args.realtime, observer=field_log,
+            args.wait_subscriber_s, getattr(args, "realtime", False), observer=field_log,
         )  # fmt: skip
     finally:
         if gnss is not None:

@@ -18,11 +18,11 @@ from fieldlog.export import CSV_COLUMNS, load, to_geojson
 from fieldlog.gnss import from_enu, to_enu
 from gateway.messages import Fate, FateMessage
 from sim import Scenario, World
+from sim.truth_detector import TruthDetector
 from unitconfig import load_unit_config
 from vision.delays import DelayInjector
 from vision.sidecar import Sidecar
 from vision.trace import Observers, PassTrace
-from vision.tracker.sim_eval import TruthDetector
 
 SCALE = 0.25
 ORIGIN = (52.2, 10.5)  # where the field frame's origin lies (lat, lon)

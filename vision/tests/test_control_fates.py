@@ -58,8 +58,8 @@ def test_a_refused_update_restores_the_version_the_plc_holds(cfg) -> None:
 
 
 def test_the_sidecar_passes_fates_of_its_unit_to_the_controller(cfg) -> None:
+    from sim.truth_detector import TruthDetector
     from vision.sidecar import Sidecar
-    from vision.tracker.sim_eval import TruthDetector
 
     car = Sidecar(cfg, TruthDetector(seed=1), first_target_id=1, clock=lambda: 0)
     [a] = car.control.plan(small(1, 0, -400.0, y=10.0), Velocity(0.2), now_ns=0)

@@ -23,10 +23,11 @@ import numpy as np
 import pytest
 
 from gateway.messages import TargetMessage, decode_target
+from sim.tracker_eval import score_targets
+from sim.truth_detector import TruthDetector
 from unitconfig import load_unit_config
 from vision.delays import DelayInjector
 from vision.sidecar import Sidecar, main, zenoh_config
-from vision.tracker.sim_eval import TruthDetector, score_targets
 
 SPEED_MPS = 0.4
 SCALE = 0.25
@@ -137,7 +138,7 @@ def test_entry_point_help_runs(tmp_path) -> None:
         encoding="utf-8",
     )
     out = subprocess.run(
-        [sys.executable, "-m", "vision.sidecar", "--config", str(bad), "--detector", "truth"],
+        [sys.executable, "-m", "sim.sidecar", "--config", str(bad), "--detector", "truth"],
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert out.returncode == 2
@@ -147,10 +148,41 @@ def test_entry_point_help_runs(tmp_path) -> None:
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
 
 
+def test_the_simulator_is_offered_by_sim_sidecar_only(tmp_path) -> None:
+    """``python -m vision.sidecar`` has the unit's cameras and the model; the simulator's cameras
+    and truth detector come with ``python -m sim.sidecar``, which has every flag of the first."""
+    live = subprocess.run([sys.executable, "-m", "vision.sidecar", "--help"],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    simulated = subprocess.run([sys.executable, "-m", "sim.sidecar", "--help"],
+                               capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert live.returncode == 0 and simulated.returncode == 0
+    assert "{camera,replay}" in live.stdout and "{model}" in live.stdout
+    assert "{sim,replay,camera}" in simulated.stdout and "{model,truth}" in simulated.stdout
+    flags = {w.strip("[],") for w in live.stdout.split() if w.startswith(("--", "[--"))}
+    assert flags and all(f in simulated.stdout for f in flags)
+    refused = subprocess.run(
+        [sys.executable, "-m", "vision.sidecar", "--source", "sim"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert refused.returncode == 2 and "invalid choice: 'sim'" in refused.stderr
+    # a bad [tracker] table through the live entry point: the same one-line error
+    from unitconfig import DEFAULT_CONFIG_PATH
+
+    bad = tmp_path / "unit.toml"
+    bad.write_text(
+        DEFAULT_CONFIG_PATH.read_text(encoding="utf-8").replace("min_ncc = 0.6", "min_ncc = 7.0"),
+        encoding="utf-8",
+    )
+    out = subprocess.run([sys.executable, "-m", "vision.sidecar", "--config", str(bad)],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 2
+    assert "unit.toml:" in out.stderr and "tracker.min_ncc" in out.stderr
+
+
 def test_entry_point_runs_a_short_simulated_pass() -> None:
     port = free_port()
     out = subprocess.run(
-        [sys.executable, "-m", "vision.sidecar", "--source", "sim", "--distance-m", "0.3",
+        [sys.executable, "-m", "sim.sidecar", "--source", "sim", "--distance-m", "0.3",
          "--scale", "0.25", "--detector", "truth", "--t0", "now", "--realtime",
          "--clock", "monotonic", "--listen", f"tcp/127.0.0.1:{port}"],
         capture_output=True, text=True, timeout=120,

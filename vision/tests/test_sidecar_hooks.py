@@ -6,10 +6,10 @@ from typing import Any
 
 import pytest
 
+from sim.truth_detector import TruthDetector
 from unitconfig import load_unit_config
 from vision.delays import DelayInjector
 from vision.sidecar import Sidecar
-from vision.tracker.sim_eval import TruthDetector
 
 SCALE = 0.25
 

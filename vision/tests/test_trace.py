@@ -9,12 +9,12 @@ from typing import Any
 
 import pytest
 
+from sim.truth_detector import TruthDetector
 from unitconfig import load_unit_config
 from vision.delays import DelayInjector
 from vision.detection import Detection, FrameDetections
 from vision.sidecar import Sidecar
 from vision.trace import Observers, PassTrace
-from vision.tracker.sim_eval import TruthDetector
 from vision.tracker.tracker import TrackerEvents
 
 SCALE = 0.25

@@ -12,7 +12,7 @@ Two sequences, both short and at quarter size:
 
 A change that makes an RMSE worse by more than 10 % (+0.2 px for the noise of a short run),
 loses hand-overs or treats a crop fails here. After an improvement, regenerate the file with
-``python -m vision.tracker.sim_eval --write-baseline`` and commit it.
+``python -m sim.tracker_eval --write-baseline`` and commit it.
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ import json
 
 import pytest
 
-from unitconfig import load_unit_config
-from vision.tracker.sim_eval import (
+from sim.tracker_eval import (
     BASELINE_METRICS,
     BASELINE_PATH,
     BASELINE_SEQUENCE,
@@ -30,6 +29,7 @@ from vision.tracker.sim_eval import (
     run_baseline_sequence,
     run_synthetic_baseline,
 )
+from unitconfig import load_unit_config
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +48,7 @@ def simulated(baseline) -> dict:
     if res["frames_sha256"] != baseline["simulator"]["frames_sha256"]:
         pytest.skip(
             "the simulator renders the baseline pass differently than when the baseline was "
-            "made; regenerate it: python -m vision.tracker.sim_eval --write-baseline"
+            "made; regenerate it: python -m sim.tracker_eval --write-baseline"
         )
     return res
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cameras.frame import PlantTruth
-from vision.tracker.sim_eval import TRUTH_MIN_VISIBLE_MM2, TruthDetector
+from sim.truth_detector import TRUTH_MIN_VISIBLE_MM2, TruthDetector
 
 
 def _plant(pid: int, cls: str, visible: float, area_mm2: float, centroid=(100.0, 200.0),
