@@ -19,7 +19,7 @@ import sys
 import time
 
 from clocksync import ClockSync, ClockSyncConfig
-from plclink.config import DEFAULT_ST
+from plc.sources import softplc_program
 from plclink.link import ModbusTarget, PlcLink
 from plclink.plcmap import PlcMap
 from testkit.links import DelayProxy
@@ -89,7 +89,7 @@ async def _measure(plc: SoftPlcProcess, pmap: PlcMap) -> dict:
 
 
 def main() -> list[dict]:
-    pmap = PlcMap.from_st([str(p) for p in DEFAULT_ST])
+    pmap = PlcMap.from_st(softplc_program())
     with SoftPlcProcess(clock_offset_us=OFFSET_US, clock_drift_ppm=DRIFT_PPM) as plc:
         r = asyncio.run(_measure(plc, pmap))
     logger.info("clocksync: %s", r)

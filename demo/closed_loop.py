@@ -36,12 +36,14 @@ from typing import Any
 import numpy as np
 
 from gateway.config import actuator_timing_ms
+from plc.sources import softplc_program
 from unitconfig import UnitConfig
 
 log = logging.getLogger(__name__)
 
 REPO = Path(__file__).resolve().parents[1]
-ST_SOURCES = [REPO / "plc" / "st_src" / "app", REPO / "plc" / "st_src" / "platform" / "softplc"]
+ST_SOURCES = softplc_program()
+"""The PLC program the soft PLC runs (``plc.sources.softplc_program``)."""
 
 #: Inputs a machine in the field would present: E-stop chain closed, enabled, vehicle moving.
 FIELD_FORCES: dict[str, bool] = {"EStopOk": True, "MachineEnable": True, "MachineStopped": False}

@@ -42,12 +42,19 @@ from gateway import messages as m
 from gateway.config import GatewayConfig
 from gateway.journal import Journal
 from gateway.outcomes import OutcomeTracker, outcome_pc_ns
-from plclink.link import LinkError, PlcLink
-from plclink.pc_clock import now_ns, now_s
-from plclink.plcmap import (
+from plc.interface import (
     MBX_HEADER_WORDS,
     MBX_MAX_RECORDS,
     MBX_RECORD_WORDS,
+    CommandBit,
+    ManualKind,
+    MbxOp,
+    Mode,
+    TargetResult,
+)
+from plclink.link import LinkError, PlcLink
+from plclink.pc_clock import now_ns, now_s
+from plclink.plcmap import (
     OUTPUT_COILS,
     PLC_WRITES,
     PlcMap,
@@ -75,23 +82,23 @@ whose outcome the PLC's ring had overwritten."""
 
 FC23_MAX_WRITE_WORDS = 121
 """Modbus limit of the write half of FC23 (read/write multiple registers): 11 records."""
-OP_ADD, OP_UPDATE, OP_CANCEL = 1, 2, 3
-R_NONE, R_ACCEPTED, R_UPDATED, R_CANCELLED, R_DUPLICATE = 0, 1, 2, 3, 4
-R_LATE, R_FULL, R_INVALID, R_BUSY, R_NOT_AUTO = 5, 6, 7, 8, 9
-MODE_SAFE, MODE_AUTO, MODE_MANUAL = 0, 1, 2
 RESULT_FATE = {
-    R_ACCEPTED: m.Fate.ACCEPTED,
-    R_UPDATED: m.Fate.UPDATED,
-    R_CANCELLED: m.Fate.CANCELLED,
-    R_DUPLICATE: m.Fate.DUPLICATE,
-    R_LATE: m.Fate.LATE,
-    R_FULL: m.Fate.FULL,
-    R_INVALID: m.Fate.INVALID,
-    R_BUSY: m.Fate.BUSY,
-    R_NOT_AUTO: m.Fate.NOT_AUTO,
+    TargetResult.ACCEPTED: m.Fate.ACCEPTED,
+    TargetResult.UPDATED: m.Fate.UPDATED,
+    TargetResult.CANCELLED: m.Fate.CANCELLED,
+    TargetResult.DUPLICATE: m.Fate.DUPLICATE,
+    TargetResult.LATE: m.Fate.LATE,
+    TargetResult.FULL: m.Fate.FULL,
+    TargetResult.INVALID: m.Fate.INVALID,
+    TargetResult.BUSY: m.Fate.BUSY,
+    TargetResult.NOT_AUTO: m.Fate.NOT_AUTO,
 }
-MANUAL_KIND = {"pulse_cylinder": 1, "pulse_nozzle": 2, "run_rank": 3}
-CMD_ACK_FAULT, CMD_AUTO, CMD_MANUAL = 1, 2, 4
+"""The fate of each mailbox result code (``plc.interface.TargetResult``, from the ST)."""
+MANUAL_KIND = {
+    "pulse_cylinder": ManualKind.CYLINDER,
+    "pulse_nozzle": ManualKind.NOZZLE,
+    "run_rank": ManualKind.RANK,
+}
 
 
 @dataclass
@@ -726,7 +733,7 @@ class Gateway:
         # again, first
         while self._resend and len(batch) < limit:
             e = self._resend.popleft()
-            if cancels_only and e.rec[0] != OP_CANCEL:
+            if cancels_only and e.rec[0] != MbxOp.CANCEL:
                 self._resend.appendleft(e)
                 break
             batch.append(e)
@@ -745,15 +752,15 @@ class Gateway:
                 if not t.in_plc:
                     self._finish(t, m.Fate.CANCELLED, detail="cancelled before it was sent")
                     continue
-                op = OP_CANCEL
+                op = MbxOp.CANCEL
             else:
-                op = OP_UPDATE if t.in_plc else OP_ADD
+                op = MbxOp.UPDATE if t.in_plc else MbxOp.ADD
                 if msg.t_fire_ns < now + margin:
                     self.counters.expired += 1
                     self._not_sent(t, m.Fate.EXPIRED, "update came too late",
                                    "fire time passed before sending")  # fmt: skip
                     continue
-            if op == OP_CANCEL:
+            if op == MbxOp.CANCEL:
                 fire_us = t.plc_fire_us
             else:
                 conv = self._plc_fire_us(est, msg)
@@ -764,7 +771,7 @@ class Gateway:
                 fire_us = conv
             rec = [
                 op,
-                t.plc_list if op == OP_CANCEL else m.LIST_INDEX[msg.list],
+                t.plc_list if op == MbxOp.CANCEL else m.LIST_INDEX[msg.list],
                 *int_to_words(msg.id, 2),
                 *int_to_words(fire_us, 4),
                 msg.lane,
@@ -837,7 +844,7 @@ class Gateway:
                 batch: list[BatchEntry] = []
                 if (self.queue or self._resend) and may_write:
                     est = self.clock.estimate()
-                    if not est.valid or self.plc_mode != MODE_AUTO:
+                    if not est.valid or self.plc_mode != Mode.AUTO:
                         # nothing would be accepted: targets wait (CANCELs need no clock, no AUTO)
                         self._expire_waiting(
                             "no valid clock sync" if not est.valid else "PLC not in AUTO"
@@ -1018,7 +1025,11 @@ class Gateway:
         sent = (e.msg, e.rx_ns)
         newer_queued = t.queued  # a newer version arrived while this one was in flight
         t.inflight = False
-        if op == OP_ADD and t.maybe_in_plc and code in (R_DUPLICATE, R_INVALID):
+        if (
+            op == MbxOp.ADD
+            and t.maybe_in_plc
+            and code in (TargetResult.DUPLICATE, TargetResult.INVALID)
+        ):
             # the batch in flight at the restart reached the new PLC with the old clock's time:
             # correct it with an UPDATE
             t.maybe_in_plc = False
@@ -1029,29 +1040,46 @@ class Gateway:
                 t.queued = True
                 self.queue.appendleft(t.msg.id)
             return
-        if op == OP_ADD:
+        if op == MbxOp.ADD:
             t.maybe_in_plc = False
         again = attempt > 1 or e.retried
-        if code == R_DUPLICATE and (again or op == OP_ADD and t.plc_fire_us == fire_us):
+        if code == TargetResult.DUPLICATE and (
+            again or op == MbxOp.ADD and t.plc_fire_us == fire_us
+        ):
             # the earlier, unanswered attempt got in: the PLC holds exactly this record
-            code = {OP_ADD: R_ACCEPTED, OP_UPDATE: R_UPDATED, OP_CANCEL: R_CANCELLED}[op]
+            code = int(
+                {
+                    MbxOp.ADD: TargetResult.ACCEPTED,
+                    MbxOp.UPDATE: TargetResult.UPDATED,
+                    MbxOp.CANCEL: TargetResult.CANCELLED,
+                }[op]
+            )
         fate = RESULT_FATE.get(code, m.Fate.INVALID)
         detail = "" if code in RESULT_FATE else f"unknown PLC result code {code}"
-        if code in (R_ACCEPTED, R_UPDATED) or code == R_DUPLICATE and op == OP_ADD:
+        if (
+            code in (TargetResult.ACCEPTED, TargetResult.UPDATED)
+            or code == TargetResult.DUPLICATE
+            and op == MbxOp.ADD
+        ):
             # in the PLC's list (for DUPLICATE: it has or had this id: never an ADD again)
             t.in_plc = True
             t.plc_fire_us = fire_us
             t.plc_list = m.LIST_INDEX[e.msg.list]
             t.done = not newer_queued
             self._fate(
-                t, fate, True, code, "PLC already has this id" if code == R_DUPLICATE else "", sent
+                t,
+                fate,
+                True,
+                code,
+                "PLC already has this id" if code == TargetResult.DUPLICATE else "",
+                sent,
             )
             return
-        if code == R_CANCELLED or code == R_DUPLICATE and op == OP_CANCEL:
+        if code == TargetResult.CANCELLED or code == TargetResult.DUPLICATE and op == MbxOp.CANCEL:
             # DUPLICATE here (first attempt): the PLC had already fired, missed or cancelled it
             t.in_plc = False
             t.queued = False
-            dup = code == R_DUPLICATE
+            dup = code == TargetResult.DUPLICATE
             self._fate(
                 t, fate, True, code, "already fired, missed or cancelled" if dup else "", sent
             )
@@ -1227,7 +1255,7 @@ class Gateway:
     def _mode_seen(self, mode: int) -> None:
         """In SAFE the PLC clears its lists: what the gateway thought was there will not fire."""
         self.plc_mode = mode
-        if mode != MODE_SAFE:
+        if mode != Mode.SAFE:
             return
         for t in list(self.targets.values()):
             if t.in_plc and not t.inflight:
@@ -1284,11 +1312,11 @@ class Gateway:
         if not self.ready.is_set():
             raise LinkError("PLC not connected")
         if name == "ack_fault":
-            await self._pulse_command(CMD_ACK_FAULT)
+            await self._pulse_command(CommandBit.ACK_FAULT)
             return {"ok": True}
         if name == "mode":
             assert isinstance(body, m.ModeCommand)
-            await self._pulse_command(CMD_AUTO if body.mode == "auto" else CMD_MANUAL)
+            await self._pulse_command(CommandBit.AUTO if body.mode == "auto" else CommandBit.MANUAL)
             view = await self._read(["Mode"])
             return {"ok": True, "mode": view.get("Mode")}
         if name == "lead_times":

@@ -21,6 +21,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from plc.interface import ListIndex, StatusBit
+
 logger = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
@@ -83,11 +85,8 @@ class TargetList(StrEnum):
     SPRAY = "spray"
 
 
-LIST_INDEX: dict[TargetList, int] = {
-    TargetList.FRONT_STAMP: 0,
-    TargetList.REAR_STAMP: 1,
-    TargetList.SPRAY: 2,
-}
+LIST_INDEX: dict[TargetList, int] = {TargetList(i.name.lower()): int(i) for i in ListIndex}
+"""The PLC's index of each list (GVL_Param ``ListIndex*``, through ``plc.interface``)."""
 
 
 class Action(StrEnum):
@@ -242,18 +241,10 @@ class StatusMessage(BaseModel):
     )
 
 
-STATUS_FLAGS = (
-    "auto",
-    "manual",
-    "safe",
-    "fault_latched",
-    "estop_active",
-    "machine_enabled",
-    "machine_stopped",
-    "heartbeat_ok",
-    "clock_sync_valid",
-)
-"""Bit n of the PLC's StatusWord is ``STATUS_FLAGS[n]``."""
+STATUS_FLAGS = tuple(b.name.lower() for b in sorted(StatusBit, key=int))
+"""Bit n of the PLC's StatusWord is ``STATUS_FLAGS[n]`` (GVL_Param ``StatusBit*``, through
+``plc.interface``: ``auto``, ``manual``, ``safe``, ``fault_latched``, ``estop_active``,
+``machine_enabled``, ``machine_stopped``, ``heartbeat_ok``, ``clock_sync_valid``)."""
 
 LIST_COUNTER_NAMES = ("accepted", "updated", "cancelled", "fired", "missed", "late", "rejected")
 """The 7 counters per list in the PLC's ListCounters."""

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, TypeVar
 
 from gateway import messages as m
+from plc.interface import OUTCOME_ENTRY_WORDS, OUTCOME_HEADER_WORDS, TargetOutcome
 from plclink.plcmap import OUTCOME_RING, PlcMapError, words_to_int
 
 if TYPE_CHECKING:
@@ -32,16 +33,21 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-HEADER_WORDS = 3
+HEADER_WORDS = OUTCOME_HEADER_WORDS
 """Outcomes since start (UDINT, 2 words, high first), entry written next (``OutcomeHeaderWords``)."""
-ENTRY_WORDS = 8
+ENTRY_WORDS = OUTCOME_ENTRY_WORDS
 """Outcome code, list, id (2 words), PLC time us (4 words) (``OutcomeEntryWords``)."""
 COUNT_MODULUS = 1 << 32
 """The PLC's count is a UDINT: it wraps to 0."""
 FC3_MAX_WORDS = 125
 
-OC_NONE, OC_FIRED, OC_MISSED, OC_CLEARED = 0, 1, 2, 3
-"""E_TargetOutcome codes (plc/st_src/app/DUTs/E_TargetOutcome.st)."""
+OC_NONE, OC_FIRED, OC_MISSED, OC_CLEARED = (
+    TargetOutcome.NONE,
+    TargetOutcome.FIRED,
+    TargetOutcome.MISSED,
+    TargetOutcome.CLEARED,
+)
+"""E_TargetOutcome codes (``plc.interface.TargetOutcome``, from the ST)."""
 OUTCOME_FATE: dict[int, m.Fate] = {
     OC_FIRED: m.Fate.FIRED,
     OC_MISSED: m.Fate.MISSED,

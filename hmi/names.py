@@ -24,13 +24,15 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from plc.interface import Mode
+
 logger = logging.getLogger(__name__)
 
 DEFAULT_ST_DIR = Path(__file__).resolve().parent.parent / "plc" / "st_src"
 """Where the PLC program lives in a checkout of the repository."""
 
-MODE_NAMES: dict[int, str] = {0: "SAFE", 1: "AUTO", 2: "MANUAL"}
-"""Values of the PLC's ``Mode`` word (docs/plc-interface.md)."""
+MODE_NAMES: dict[int, str] = {int(mode): mode.name for mode in Mode}
+"""Values of the PLC's ``Mode`` word (``E_Mode`` through ``plc.interface``)."""
 
 _TOKEN = re.compile(
     r"(?P<comment>\(\*.*?\*\)|//[^\n]*)|(?P<assign>:=)|(?P<word>[A-Za-z_]\w*)"

@@ -23,13 +23,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from plc.sources import REPO, softplc_program
+
 logger = logging.getLogger(__name__)
 
-REPO = Path(__file__).resolve().parent.parent
-ST_SRC = REPO / "plc" / "st_src"
-APP_DIR = ST_SRC / "app"
-SOFTPLC_DIR = ST_SRC / "platform" / "softplc"
-DEFAULT_SOURCES = (APP_DIR, SOFTPLC_DIR)
+DEFAULT_SOURCES = tuple(softplc_program())
 DEFAULT_OUTPUT = REPO / "docs" / "register-map.md"
 
 TABLE_NAMES = {

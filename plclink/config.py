@@ -9,14 +9,10 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from plc.sources import softplc_program
 from plclink.link import ModbusTarget
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_ST = [
-    REPO_ROOT / "plc" / "st_src" / "app",
-    REPO_ROOT / "plc" / "st_src" / "platform" / "softplc",
-]
-"""The PLC application plus the soft PLC's platform adapter (each platform has its own)."""
 
 
 class PlcProgramKeys(BaseModel):
@@ -27,7 +23,7 @@ class PlcProgramKeys(BaseModel):
     model_config = ConfigDict(extra="ignore")
 
     st_paths: list[str] = Field(
-        default_factory=lambda: [str(p) for p in DEFAULT_ST],
+        default_factory=lambda: [str(p) for p in softplc_program()],
         description="PLC program sources the register addresses are read from (repo-relative ok)",
     )
 

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from plc.interface import MBX_HEADER_WORDS, MBX_MAX_RECORDS, MBX_RECORD_WORDS
+
 logger = logging.getLogger(__name__)
 
 GATEWAY_WRITES = (
@@ -51,10 +53,6 @@ OUTPUT_COILS = ("CylinderValve", "NozzleValve")
 OUTCOME_RING = "OutcomeRing"
 """The PLC's ring of target outcomes (optional: without it no fired / missed fates; see
 gateway/outcomes.py)."""
-
-MBX_RECORD_WORDS = 10
-MBX_MAX_RECORDS = 12
-MBX_HEADER_WORDS = 2
 
 
 class Located(Protocol):
@@ -136,7 +134,8 @@ class PlcMap:
             )
         mbx = regs["MbxRequest"]
         if mbx.count < MBX_HEADER_WORDS + MBX_RECORD_WORDS * MBX_MAX_RECORDS:
-            raise PlcMapError(f"{source}: MbxRequest has {mbx.count} words, expected >= 122")
+            want = MBX_HEADER_WORDS + MBX_RECORD_WORDS * MBX_MAX_RECORDS
+            raise PlcMapError(f"{source}: MbxRequest has {mbx.count} words, expected >= {want}")
         return cls(regs, source, coils)
 
     @classmethod

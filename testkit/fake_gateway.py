@@ -38,13 +38,14 @@ from gateway.messages import (
     key_status,
 )
 from hmi.bridge import zenoh_config
+from plc.interface import Mode
 
 logger = logging.getLogger(__name__)
 
 # Values of the test enumeration testkit/data/hmi_st_src/E_ManualResult.st
 MR_ACCEPTED, MR_NOT_MANUAL, MR_MOVING, MR_PENDING, MR_PULSE_BOUNDS = 1, 2, 3, 4, 5
 MAX_PULSE_MS = 1000
-MODE_SAFE, MODE_AUTO, MODE_MANUAL = 0, 1, 2
+MODE_SAFE, MODE_AUTO, MODE_MANUAL = Mode.SAFE, Mode.AUTO, Mode.MANUAL
 
 
 def free_port() -> int:

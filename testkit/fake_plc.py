@@ -22,6 +22,21 @@ from gateway.outcomes import (
     OC_MISSED,
     ring_size,
 )
+from plc.interface import (
+    FIRE_TOLERANCE_US,
+    LANES_PER_RANK,
+    LIST_CAPACITY,
+    LIST_COUNT,
+    MBX_HEADER_WORDS,
+    MBX_MAX_RECORDS,
+    MBX_RECORD_WORDS,
+    ListIndex,
+    ManualResult,
+    MbxOp,
+    Mode,
+    StatusBit,
+    TargetResult,
+)
 from plclink.plcmap import OUTCOME_RING, PlcMap, int_to_words, words_to_int
 
 logger = logging.getLogger(__name__)
@@ -110,14 +125,14 @@ class FakePlc:
     Each outcome goes into ``OutcomeRing`` as the application writes it (gateway/outcomes.py).
     """
 
-    fire_tolerance_us = 3000  # FireToleranceUs
+    fire_tolerance_us = FIRE_TOLERANCE_US
 
     def __init__(
         self,
         cycle_s: float = 0.001,
         clock_offset_us: int = 0,
         clock_drift_ppm: float = 0.0,
-        list_size: int = 64,
+        list_size: int = LIST_CAPACITY,
     ) -> None:
         self.map = PlcMap.from_located(fake_located(), "fake PLC")
         self.cycle_s = cycle_s
@@ -133,7 +148,7 @@ class FakePlc:
         self.port = 0
         self.restarts = 0
         self._rtu_fd: int | None = None
-        self.mode = 1  # AUTO (the real application needs inputs and a command for that)
+        self.mode = Mode.AUTO  # the real application needs inputs and a command for that
         self._t0_ns = time.monotonic_ns()
         self._server: asyncio.Server | None = None
         self._scan_task: asyncio.Task[None] | None = None
@@ -210,7 +225,7 @@ class FakePlc:
         seq = self.get("MbxRequest", 0)
         if seq != 0 and seq != self.last_seq and not self.mailbox_paused:
             self._apply_batch(seq, t)
-        if self.mode == 0:  # SAFE: lists cleared, as the application does
+        if self.mode == Mode.SAFE:  # lists cleared, as the application does
             for li, entries in enumerate(self.lists):
                 for tid in entries:
                     self._outcome(OC_CLEARED, li, tid, t)
@@ -220,7 +235,7 @@ class FakePlc:
             for tid, e in list(entries.items()):
                 if e.fire_us > t:
                     continue
-                if self.mode == 1 and not self.hold_fire:
+                if self.mode == Mode.AUTO and not self.hold_fire:
                     self.stats.fired[tid] = self.stats.fired.get(tid, 0) + 1
                     self._outcome(OC_FIRED, li, tid, t)
                 elif t > e.fire_us + self.fire_tolerance_us:
@@ -234,18 +249,20 @@ class FakePlc:
         if mid != self.last_manual:
             self.last_manual = mid
             self.set("ManualResult", mid, 0)
-            self.set("ManualResult", 1, 1)
+            self.set("ManualResult", ManualResult.RUNNING, 1)
         self.set("Mode", self.mode)
         valid = self.get("ClockSyncValid")
-        self.set("StatusWord", (1 << 7) | ((1 << 8) if valid else 0))
+        self.set(
+            "StatusWord", StatusBit.HEARTBEAT_OK | (StatusBit.CLOCK_SYNC_VALID if valid else 0)
+        )
 
     def _apply_batch(self, seq: int, t: int) -> None:
         self.last_seq = seq
-        n = min(self.get("MbxRequest", 1), 12)
-        base = self.map["MbxRequest"].address + 2
+        n = min(self.get("MbxRequest", 1), MBX_MAX_RECORDS)
+        base = self.map["MbxRequest"].address + MBX_HEADER_WORDS
         codes = []
         for i in range(n):
-            r = self.regs[base + 10 * i : base + 10 * i + 10]
+            r = self.regs[base + MBX_RECORD_WORDS * i : base + MBX_RECORD_WORDS * (i + 1)]
             op, li = r[0], r[1]
             tid = words_to_int(r[2:4], False)
             fire = words_to_int(r[4:8], True)
@@ -254,42 +271,47 @@ class FakePlc:
             self.stats.results.append((tid, op, codes[-1]))
         self.set("MbxResult", seq, 0)
         self.set("MbxResult", n, 1)
-        for i in range(12):
-            self.set("MbxResult", codes[i] if i < n else 0, 2 + i)
+        for i in range(MBX_MAX_RECORDS):
+            self.set("MbxResult", codes[i] if i < n else TargetResult.NONE, 2 + i)
         self.stats.batches_applied += 1
 
     def _apply_record(
         self, op: int, li: int, tid: int, fire: int, lane: int, dur: int, t: int
     ) -> int:
-        if li > 2 or lane > 8 or op not in (1, 2, 3):
-            return 7
+        if li >= LIST_COUNT or lane >= LANES_PER_RANK or op not in set(MbxOp):
+            return TargetResult.INVALID
         entries = self.lists[li]
-        if op in (1, 2) and self.mode != 1:
-            return 9  # NOT_AUTO
-        if op == 1:
+        if op in (MbxOp.ADD, MbxOp.UPDATE) and self.mode != Mode.AUTO:
+            return TargetResult.NOT_AUTO
+        if op == MbxOp.ADD:
             if tid in entries:  # pending: same content again is DUPLICATE, other content INVALID
                 e = entries[tid]
-                same = (e.fire_us, e.lane, e.duration_ms) == (fire, lane, dur if li == 2 else 0)
-                return 4 if same else 7
+                same = (e.fire_us, e.lane, e.duration_ms) == (fire, lane, self._dur(li, dur))
+                return TargetResult.DUPLICATE if same else TargetResult.INVALID
             if tid in self.done_ids:
-                return 4
+                return TargetResult.DUPLICATE
             if fire < t:
-                return 5
+                return TargetResult.LATE
             if len(entries) >= self.list_size:
-                return 6
-            entries[tid] = FakeEntry(li, fire, lane, dur if li == 2 else 0)
+                return TargetResult.FULL
+            entries[tid] = FakeEntry(li, fire, lane, self._dur(li, dur))
             self.stats.accepted[tid] = self.stats.accepted.get(tid, 0) + 1
-            return 1
+            return TargetResult.ACCEPTED
         if tid not in entries:
-            return 4 if tid in self.done_ids else 7
-        if op == 2:
+            return TargetResult.DUPLICATE if tid in self.done_ids else TargetResult.INVALID
+        if op == MbxOp.UPDATE:
             if fire < t:
-                return 5
-            entries[tid] = FakeEntry(li, fire, lane, dur if li == 2 else 0)
-            return 2
+                return TargetResult.LATE
+            entries[tid] = FakeEntry(li, fire, lane, self._dur(li, dur))
+            return TargetResult.UPDATED
         del entries[tid]
         self.done_ids.add(tid)
-        return 3
+        return TargetResult.CANCELLED
+
+    @staticmethod
+    def _dur(li: int, dur: int) -> int:
+        """A record's duration counts for the sprayers only (a stamp's stroke is the PLC's)."""
+        return dur if li == ListIndex.SPRAY else 0
 
     async def _scan_loop(self) -> None:
         next_t = time.monotonic()

@@ -24,7 +24,7 @@ import threading
 import time
 from typing import Any
 
-from plclink.config import DEFAULT_ST
+from plc.sources import softplc_program
 
 logger = logging.getLogger(__name__)
 
@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     from plc.runtime import load
     from plc.runtime.modbus_server import ModbusServer
 
-    paths = a.st or [str(x) for x in DEFAULT_ST]
+    paths = a.st or [str(x) for x in softplc_program()]
     rt = load(
         paths, clock="wall", clock_offset_us=a.clock_offset_us, clock_drift_ppm=a.clock_drift_ppm
     )

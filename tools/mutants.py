@@ -175,8 +175,9 @@ MUTANTS: tuple[Mutant, ...] = (
            "        while self.queue and len(batch) <= limit:",
            GW_TESTS, "a batch one record longer than the mailbox"),
     Mutant("gw-dup-add-not-in-plc", "gateway/core.py",
-           "if code in (R_ACCEPTED, R_UPDATED) or code == R_DUPLICATE and op == OP_ADD:",
-           "if code in (R_ACCEPTED, R_UPDATED):",
+           "            code in (TargetResult.ACCEPTED, TargetResult.UPDATED)\n"
+           "            or code == TargetResult.DUPLICATE\n            and op == MbxOp.ADD\n        ):",
+           "            code in (TargetResult.ACCEPTED, TargetResult.UPDATED)\n        ):",
            GW_TESTS, "a DUPLICATE ADD is not known to be in the PLC: ADDed again"),
     Mutant("gw-result-seq-check", "gateway/core.py",
            "        if res[0] == p.seq and res[1] == len(p.entries):\n            self._pending = None\n"

@@ -223,9 +223,9 @@ _PMAP: list[PlcMap] = []
 def softplc_map() -> PlcMap:
     """The real application's register map, parsed once per test session (about 1 s)."""
     if not _PMAP:
-        from plclink.config import DEFAULT_ST
+        from plc.sources import softplc_program
 
-        _PMAP.append(PlcMap.from_st([str(p) for p in DEFAULT_ST]))
+        _PMAP.append(PlcMap.from_st(softplc_program()))
     return _PMAP[0]
 
 

@@ -11,6 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from gateway import messages as m
+from plc import interface as pi
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "messages.md"
 
@@ -165,3 +166,16 @@ def test_docs_generated_from_models() -> None:
         assert f"`{key}`" in text
     for name in m.COMMANDS:
         assert f"| `{name}` |" in text
+
+
+def test_status_flags_and_list_indices_come_from_the_st() -> None:
+    """The status flags' names are part of the message schema: a renamed or reordered StatusBit
+    of the ST (through plc.interface) must show here, not silently in every status message."""
+    assert m.STATUS_FLAGS == (
+        "auto", "manual", "safe", "fault_latched", "estop_active", "machine_enabled",
+        "machine_stopped", "heartbeat_ok", "clock_sync_valid",
+    )  # fmt: skip
+    assert m.LIST_INDEX == {
+        m.TargetList.FRONT_STAMP: 0, m.TargetList.REAR_STAMP: 1, m.TargetList.SPRAY: 2
+    }  # fmt: skip
+    assert len(m.LIST_COUNTER_NAMES) == pi.COUNTERS_PER_LIST

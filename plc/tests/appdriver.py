@@ -15,27 +15,35 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from plc.regmap import APP_DIR, ST_SRC, Register, registers_of
+from plc.interface import (
+    CommandBit,
+    Fault,
+    ListIndex,
+    ManualResult,
+    MbxOp,
+    Mode,
+    TargetOutcome,
+    TargetResult,
+)
+from plc.regmap import Register, registers_of
 from plc.runtime import load
+from plc.sources import softplc_program
 
 logger = logging.getLogger(__name__)
 
-SOFTPLC_SOURCES = [APP_DIR, ST_SRC / "platform" / "softplc"]
+SOFTPLC_SOURCES = softplc_program()
 
-OP_ADD, OP_UPDATE, OP_CANCEL = 1, 2, 3
-FRONT, REAR, SPRAY = 0, 1, 2
-# E_TargetResult codes (docs/plc-interface.md)
-NONE, ACCEPTED, UPDATED, CANCELLED, DUPLICATE, LATE, FULL, INVALID, BUSY, NOT_AUTO = range(10)
-# E_Fault codes
-F_NONE, F_ESTOP, F_DISABLED, F_HEARTBEAT, F_CLOCK_SYNC, F_MAX_ON, F_SENSOR = range(7)
-# E_ManualResult codes
+# The interface's codes and bits, as the ST declares them (plc.interface, generated from it).
+OP_ADD, OP_UPDATE, OP_CANCEL = MbxOp
+FRONT, REAR, SPRAY = ListIndex
+NONE, ACCEPTED, UPDATED, CANCELLED, DUPLICATE, LATE, FULL, INVALID, BUSY, NOT_AUTO = TargetResult
+F_NONE, F_ESTOP, F_DISABLED, F_HEARTBEAT, F_CLOCK_SYNC, F_MAX_ON, F_SENSOR = Fault
 MR_NONE, MR_RUNNING, MR_DONE, MR_MODE, MR_MOVING, MR_PENDING, MR_INVALID, MR_BUSY, MR_ABORTED = (
-    range(9)
+    ManualResult
 )
-MODE_SAFE, MODE_AUTO, MODE_MANUAL = 0, 1, 2
-# E_TargetOutcome codes (OutcomeRing entries)
-OC_NONE, OC_FIRED, OC_MISSED, OC_CLEARED = range(4)
-CMD_ACK, CMD_AUTO, CMD_MANUAL, CMD_SAFE = 1, 2, 4, 8
+MODE_SAFE, MODE_AUTO, MODE_MANUAL = Mode
+OC_NONE, OC_FIRED, OC_MISSED, OC_CLEARED = TargetOutcome
+CMD_ACK, CMD_AUTO, CMD_MANUAL, CMD_SAFE = CommandBit
 COUNTERS = ("accepted", "updated", "cancelled", "fired", "missed", "late", "rejected")
 SIGNED = {"SINT", "INT", "DINT", "LINT"}
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import re
 
-from plc.regmap import ST_SRC
+from plc.sources import ST_SRC
 from plc.tests.appdriver import AppPlc
 
 

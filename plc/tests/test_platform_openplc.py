@@ -15,8 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from plc.regmap import APP_DIR, ST_SRC, registers_of
+from plc.regmap import registers_of
 from plc.runtime import load
+from plc.sources import APP_DIR, ST_SRC
 from plc.tests.appdriver import (
     ACCEPTED,
     CMD_AUTO,

@@ -9,8 +9,8 @@ which need its globals, are left out.)"""
 
 from __future__ import annotations
 
-from plc.regmap import APP_DIR, ST_SRC
 from plc.runtime.st_testing import run_tests
+from plc.sources import APP_DIR, ST_SRC
 
 UNIT_SOURCES = [
     APP_DIR / "DUTs",

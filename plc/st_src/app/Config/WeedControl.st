@@ -51,6 +51,22 @@ CONFIGURATION WeedControl
         OutcomeRingSize : INT := 15;        (* entries of OutcomeRing, the last outcomes (fired, missed, cleared) by target id: 3 + 15 * 8 = 123 registers, one FC3 read (limit 125), so the gateway always reads a consistent ring. At the gateway's 100 ms status period it carries 150 outcomes/s; beyond that the gateway loses some (it counts them; the PLC's ListCounters stay exact); a SAFE clear of more than 15 targets always overflows it. Each outcome costs one entry (11 word writes) in its scan; a scan without one costs nothing *)
         OutcomeHeaderWords : INT := 3;      (* outcomes since start (UDINT, 2 words), entry written next *)
         OutcomeEntryWords : INT := 8;       (* outcome, list, id (2), PLC time us (4) *)
+        ListIndexFrontStamp : INT := 0;     (* list indices: record word 1, Lists[] / Banks[], OutcomeRing entries *)
+        ListIndexRearStamp : INT := 1;
+        ListIndexSpray : INT := 2;
+        CommandBitAckFault : WORD := 16#0001;   (* CommandWord bits; each acts on its rising edge *)
+        CommandBitAuto : WORD := 16#0002;
+        CommandBitManual : WORD := 16#0004;
+        CommandBitSafe : WORD := 16#0008;       (* operator stop: SAFE without a fault *)
+        StatusBitAuto : WORD := 16#0001;        (* StatusWord bits *)
+        StatusBitManual : WORD := 16#0002;
+        StatusBitSafe : WORD := 16#0004;
+        StatusBitFaultLatched : WORD := 16#0008;
+        StatusBitEstopActive : WORD := 16#0010;
+        StatusBitMachineEnabled : WORD := 16#0020;
+        StatusBitMachineStopped : WORD := 16#0040;
+        StatusBitHeartbeatOk : WORD := 16#0080;
+        StatusBitClockSyncValid : WORD := 16#0100;
     END_VAR
 
     (* ===================== GVL_Io ===================== *)

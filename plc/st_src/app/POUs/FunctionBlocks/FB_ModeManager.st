@@ -1,5 +1,5 @@
 (* FB_ModeManager: the AUTO / MANUAL / SAFE state machine and the fault latch.
-   Inputs:  CommandWord (bit 0 acknowledge, 1 AUTO, 2 MANUAL, 3 SAFE; rising edges act),
+   Inputs:  CommandWord (bits BitAckFault, BitAuto, BitManual, BitSafe; rising edges act),
             EStopOk, MachineEnable, HeartbeatOk, ClockSyncOk (conditions), MaxOnTrip (a valve
             exceeded its on-time this scan), SensorFault (a retracted sensor timed out), NowUs.
    Outputs: ModeNow, Fault (latched, FLT_NONE when clear), LastFault / LastFaultUs (kept after
@@ -19,6 +19,10 @@ VAR_INPUT
     MaxOnTrip : BOOL;
     SensorFault : BOOL;
     NowUs : LINT;
+    BitAckFault : WORD;     (* the CommandWord bits, GVL_Param CommandBitAckFault .. CommandBitSafe *)
+    BitAuto : WORD;
+    BitManual : WORD;
+    BitSafe : WORD;
 END_VAR
 VAR_OUTPUT
     ModeNow : E_Mode := MODE_SAFE;
@@ -41,10 +45,10 @@ VAR
 END_VAR
 Rising := CommandWord AND NOT LastCommand;
 LastCommand := CommandWord;
-AckEdge := (Rising AND 16#0001) <> 0;
-AutoEdge := (Rising AND 16#0002) <> 0;
-ManualEdge := (Rising AND 16#0004) <> 0;
-SafeEdge := (Rising AND 16#0008) <> 0;
+AckEdge := (Rising AND BitAckFault) <> 0;
+AutoEdge := (Rising AND BitAuto) <> 0;
+ManualEdge := (Rising AND BitManual) <> 0;
+SafeEdge := (Rising AND BitSafe) <> 0;
 EnteredSafe := FALSE;
 
 (* 1. faults *)

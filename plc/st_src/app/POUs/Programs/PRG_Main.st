@@ -48,6 +48,22 @@ VAR_EXTERNAL CONSTANT
     ManualKindCylinder : WORD;
     ManualKindNozzle : WORD;
     ManualKindRank : WORD;
+    ListIndexFrontStamp : INT;
+    ListIndexRearStamp : INT;
+    ListIndexSpray : INT;
+    CommandBitAckFault : WORD;
+    CommandBitAuto : WORD;
+    CommandBitManual : WORD;
+    CommandBitSafe : WORD;
+    StatusBitAuto : WORD;
+    StatusBitManual : WORD;
+    StatusBitSafe : WORD;
+    StatusBitFaultLatched : WORD;
+    StatusBitEstopActive : WORD;
+    StatusBitMachineEnabled : WORD;
+    StatusBitMachineStopped : WORD;
+    StatusBitHeartbeatOk : WORD;
+    StatusBitClockSyncValid : WORD;
 END_VAR
 VAR_EXTERNAL
     (* GVL_Io *)
@@ -180,7 +196,8 @@ END_FOR;
 (* 3. modes and faults *)
 ModeManager(CommandWord := CommandWord, EStopOk := EStopOk, MachineEnable := MachineEnable,
     HeartbeatOk := Heartbeat.Ok, ClockSyncOk := ClockSyncValid = 1, MaxOnTrip := Guard.Tripped,
-    SensorFault := SensorFault, NowUs := NowUs);
+    SensorFault := SensorFault, NowUs := NowUs, BitAckFault := CommandBitAckFault,
+    BitAuto := CommandBitAuto, BitManual := CommandBitManual, BitSafe := CommandBitSafe);
 IsAuto := ModeManager.ModeNow = MODE_AUTO;
 OutputsEnabled := ModeManager.ModeNow <> MODE_SAFE;
 IF NOT OutputsEnabled THEN
@@ -224,9 +241,9 @@ Manual(Request := ManualRequest, Result := ManualResult, Banks := Banks, Timing 
 
 (* 6. outputs, on-time guard, diagnostics *)
 FOR k := 0 TO LanesPerRank - 1 DO
-    CylinderValve[k] := OutputsEnabled AND Banks[0].Act[k].ValveOn;
-    CylinderValve[LanesPerRank + k] := OutputsEnabled AND Banks[1].Act[k].ValveOn;
-    NozzleValve[k] := OutputsEnabled AND Banks[2].Act[k].ValveOn;
+    CylinderValve[k] := OutputsEnabled AND Banks[ListIndexFrontStamp].Act[k].ValveOn;
+    CylinderValve[LanesPerRank + k] := OutputsEnabled AND Banks[ListIndexRearStamp].Act[k].ValveOn;
+    NozzleValve[k] := OutputsEnabled AND Banks[ListIndexSpray].Act[k].ValveOn;
 END_FOR;
 Mode := F_ModeCode(Value := ModeManager.ModeNow);
 FaultCode := F_FaultCode(Value := ModeManager.Fault);
@@ -250,15 +267,15 @@ FOR b := 0 TO ListCount - 1 DO
     END_FOR;
 END_FOR;
 Status := 0;
-IF ModeManager.ModeNow = MODE_AUTO THEN Status := Status OR 16#0001; END_IF;
-IF ModeManager.ModeNow = MODE_MANUAL THEN Status := Status OR 16#0002; END_IF;
-IF ModeManager.ModeNow = MODE_SAFE THEN Status := Status OR 16#0004; END_IF;
-IF ModeManager.Fault <> FLT_NONE THEN Status := Status OR 16#0008; END_IF;
-IF NOT EStopOk THEN Status := Status OR 16#0010; END_IF;
-IF MachineEnable THEN Status := Status OR 16#0020; END_IF;
-IF MachineStopped THEN Status := Status OR 16#0040; END_IF;
-IF Heartbeat.Ok THEN Status := Status OR 16#0080; END_IF;
-IF ClockSyncValid = 1 THEN Status := Status OR 16#0100; END_IF;
+IF ModeManager.ModeNow = MODE_AUTO THEN Status := Status OR StatusBitAuto; END_IF;
+IF ModeManager.ModeNow = MODE_MANUAL THEN Status := Status OR StatusBitManual; END_IF;
+IF ModeManager.ModeNow = MODE_SAFE THEN Status := Status OR StatusBitSafe; END_IF;
+IF ModeManager.Fault <> FLT_NONE THEN Status := Status OR StatusBitFaultLatched; END_IF;
+IF NOT EStopOk THEN Status := Status OR StatusBitEstopActive; END_IF;
+IF MachineEnable THEN Status := Status OR StatusBitMachineEnabled; END_IF;
+IF MachineStopped THEN Status := Status OR StatusBitMachineStopped; END_IF;
+IF Heartbeat.Ok THEN Status := Status OR StatusBitHeartbeatOk; END_IF;
+IF ClockSyncValid = 1 THEN Status := Status OR StatusBitClockSyncValid; END_IF;
 StatusWord := Status;
 ScanTimeUs := LINT_TO_DINT(F_PlcClockUs(PlatformSource := PlatformClockSource) - NowUs);
 END_PROGRAM
