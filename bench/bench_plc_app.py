@@ -21,7 +21,7 @@ import sys
 import time
 from collections import deque
 
-from plc.tests.appdriver import FRONT, REAR, SPRAY, AppPlc, add, cancel, load_app
+from testkit.appdriver import FRONT, REAR, SPRAY, AppPlc, add, cancel, load_app
 
 logger = logging.getLogger(__name__)
 

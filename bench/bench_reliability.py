@@ -460,7 +460,7 @@ def _fuzz_frame(rng: random.Random) -> bytes:
 def _fuzz_modbus(n: int, seed: int) -> Tally:
     from plc.runtime.modbus_pdu import PduHandler, ServerStats
     from plc.runtime.modbus_server import TcpLimits, _TcpConnection, _TcpConnections
-    from plc.tests.appdriver import load_app
+    from testkit.appdriver import load_app
 
     rng = random.Random(seed)
     rt = load_app().rt

@@ -3,6 +3,8 @@ production code never imports it (``.importlinter``).
 
 - :mod:`testkit.fake_plc`: a fake PLC speaking the mailbox protocol, with faults on cue.
 - :mod:`testkit.links`: link doubles (an RTU pseudo-terminal pair, a delaying TCP proxy).
+- :mod:`testkit.appdriver`: the PLC application on the soft PLC in this process, driven as the
+  gateway and the machine do (the ST suites of ``plc/tests``, ``bench/bench_plc_app.py``).
 - :mod:`testkit.softplc`: the real soft PLC on the real application in a child process
   (``python -m testkit.softplc``).
 """

@@ -226,7 +226,7 @@ def test_layout_agrees_with_the_application_and_the_fake() -> None:
     """HEADER_WORDS, ENTRY_WORDS and the E_TargetOutcome codes are those of the ST program."""
     from gateway.tests.conftest import softplc_map
     from hmi.names import load_enum
-    from plc.tests.appdriver import load_app
+    from testkit.appdriver import load_app
 
     rt = load_app().rt
     assert rt.get("OutcomeHeaderWords") == HEADER_WORDS

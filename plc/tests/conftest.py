@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from plc.runtime.image import TABLES
-from plc.tests.appdriver import AppPlc, load_app
+from testkit.appdriver import AppPlc, load_app
 
 
 @pytest.fixture(scope="session")

@@ -1,12 +1,12 @@
 """Firing on the PLC clock, retries, UPDATE / CANCEL, LATE / FULL, busy windows, counters.
 
-Every batch goes through MbxRequest as the gateway writes it (plc.tests.appdriver), every result
+Every batch goes through MbxRequest as the gateway writes it (testkit.appdriver), every result
 is read back from MbxResult, every shot is seen on the coil outputs.
 """
 
 from __future__ import annotations
 
-from plc.tests.appdriver import (
+from testkit.appdriver import (
     ACCEPTED,
     BUSY,
     CANCELLED,

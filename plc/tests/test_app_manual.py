@@ -3,7 +3,7 @@ rank sequences, abort, request / result by request id."""
 
 from __future__ import annotations
 
-from plc.tests.appdriver import (
+from testkit.appdriver import (
     ACCEPTED,
     CMD_AUTO,
     CMD_MANUAL,

@@ -14,7 +14,7 @@ import pytest
 from pymodbus.client import ModbusTcpClient
 
 from plc.runtime.modbus_server import ModbusServer
-from plc.tests.appdriver import ACCEPTED, F_NONE, FRONT, MODE_AUTO, AppPlc, add
+from testkit.appdriver import ACCEPTED, F_NONE, FRONT, MODE_AUTO, AppPlc, add
 
 CYL_MAX_ON_SCANS = 200  # CylMaxOnMs at a 1 ms scan
 N_CYLINDERS, NOZZLE_COIL0, N_NOZZLES = 18, 24, 9  # %QX0.0.., %QX3.0..

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from plc.tests.appdriver import (
+from testkit.appdriver import (
     ACCEPTED,
     CMD_ACK,
     CMD_AUTO,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 
 from plc.sources import ST_SRC
-from plc.tests.appdriver import AppPlc
+from testkit.appdriver import AppPlc
 
 
 def test_array_bounds_match_the_parameters(plc: AppPlc) -> None:

@@ -18,7 +18,7 @@ import pytest
 from plc.regmap import registers_of
 from plc.runtime import load
 from plc.sources import APP_DIR, ST_SRC
-from plc.tests.appdriver import (
+from testkit.appdriver import (
     ACCEPTED,
     CMD_AUTO,
     DUPLICATE,

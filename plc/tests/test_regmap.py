@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 
 from plc.regmap import DEFAULT_OUTPUT, REPO, load_registers, registers_of, render
-from plc.tests.appdriver import AppPlc
+from testkit.appdriver import AppPlc
 
 
 def test_register_map_is_up_to_date() -> None:
