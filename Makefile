@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench experiments lint clean apt-test-deps
+.PHONY: demo test test-fast bench experiments lint clean apt-test-deps
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -30,6 +30,11 @@ demo: .venv
 test: .venv apt-test-deps
 	$(BIN)/python -m pytest -q
 
+# The inner loop: the suite without the slow, process and browser tests (markers in
+# pyproject.toml); `make test` stays the whole suite.
+test-fast: .venv
+	$(BIN)/python -m pytest -q -m "not slow and not process and not browser"
+
 bench: .venv
 	$(BIN)/python -m bench
 
@@ -40,6 +45,7 @@ experiments: .venv
 lint: .venv
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports .importlinter --no-cache
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

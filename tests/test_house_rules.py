@@ -44,3 +44,30 @@ def test_a_new_upward_import_breaks_the_layers(tmp_path):
     )  # fmt: skip
     assert run.returncode != 0
     assert "clocksync.sync -> plclink.link" in run.stdout
+
+
+def _ruff() -> str:
+    exe = shutil.which("ruff", path=str(Path(sys.executable).parent))
+    if exe is None:
+        pytest.fail("ruff (the dev extra) is not installed in this venv")
+    return exe
+
+
+def test_ruff_check_and_format_are_clean():
+    """The lint rules and the format of pyproject.toml hold for the whole tree (`make lint`)."""
+    for args in (["check", "."], ["format", "--check", "."]):
+        run = subprocess.run(
+            [_ruff(), *args], cwd=REPO, capture_output=True, text=True, timeout=300
+        )  # fmt: skip
+        assert run.returncode == 0, f"ruff {' '.join(args)}:\n{run.stdout[-4000:]}{run.stderr}"
+
+
+def test_ruff_check_bites(tmp_path):
+    """The check finds an unused import in a file of the tree's configuration."""
+    bad = tmp_path / "bad.py"
+    bad.write_text("import os\n", encoding="utf-8")
+    run = subprocess.run(
+        [_ruff(), "check", "--config", str(REPO / "pyproject.toml"), str(bad)],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert run.returncode != 0 and "F401" in run.stdout

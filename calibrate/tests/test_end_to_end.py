@@ -15,6 +15,8 @@ from calibrate.unitfile import apply_updates
 from sim.calib_rehearsal import perturbation
 from unitconfig import load_unit_config, parse_unit_config
 
+pytestmark = pytest.mark.slow
+
 FOCAL = 0.005  # fraction
 POSITION_MM = 2.0
 ANGLE_DEG = 0.2

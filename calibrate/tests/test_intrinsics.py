@@ -65,6 +65,7 @@ def test_focal_length_within_half_a_percent_at_the_units_resolution(truth_cfg):
     assert res.rms_px < 0.2 and all(v.used for v in res.views)
 
 
+@pytest.mark.slow
 def test_chessboard_at_half_resolution_is_scaled_to_the_unit_file(truth_cfg):
     true = truth_cfg.camera(1)
     spec = ChessboardSpec(9, 6, 20.0)

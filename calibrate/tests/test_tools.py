@@ -16,6 +16,8 @@ from sim.calib_rehearsal import perturbation
 from sim.calib_targets import write_tool_set
 from unitconfig import parse_unit_config
 
+pytestmark = pytest.mark.slow
+
 OFFSET_MM = 1.0
 LATENCY_MS = 1.0
 

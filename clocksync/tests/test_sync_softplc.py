@@ -33,6 +33,7 @@ def softplc() -> Iterator[SoftPlcProcess]:
         yield plc
 
 
+@pytest.mark.process
 def test_accuracy_claimed_uncertainty_and_degraded_link(softplc: SoftPlcProcess) -> None:
     pmap = softplc_map()
 
@@ -75,6 +76,7 @@ def test_accuracy_claimed_uncertainty_and_degraded_link(softplc: SoftPlcProcess)
     asyncio.run(body(softplc))
 
 
+@pytest.mark.process
 def test_command_line_prints_offset_drift_uncertainty(
     softplc: SoftPlcProcess, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -14,6 +14,7 @@ from unitconfig import DEFAULT_CONFIG_PATH
 REPO = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.process
 @pytest.mark.parametrize(
     ("edit", "key"),
     [

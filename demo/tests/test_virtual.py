@@ -60,6 +60,7 @@ def passes(tmp_path_factory) -> dict[str, Any]:
     return {"a": a, "b": b, "summary": summary, "observer": observer, "cli": cli}
 
 
+@pytest.mark.process
 def test_same_seed_same_report_byte_for_byte(passes) -> None:
     a: Path = passes["a"]
     b: Path = passes["b"]
@@ -73,6 +74,7 @@ def test_same_seed_same_report_byte_for_byte(passes) -> None:
     assert str(a) not in (a / "summary.json").read_text(encoding="utf-8")
 
 
+@pytest.mark.process
 def test_targets_go_through_the_gateway_and_the_st_program_and_weeds_get_treated(passes) -> None:
     s = passes["summary"]
     table = s["report"]
@@ -95,6 +97,7 @@ def test_targets_go_through_the_gateway_and_the_st_program_and_weeds_get_treated
     assert set(fates) <= {str(i) for i in range(1, 10_000)}  # first target id 1
 
 
+@pytest.mark.process
 def test_the_observer_saw_the_pipeline(passes) -> None:
     obs: Counting = passes["observer"]
     sc = passes["summary"]["sidecar"]

@@ -40,6 +40,7 @@ WRITER = textwrap.dedent(
 )
 
 
+@pytest.mark.process
 def test_a_kill_mid_pass_loses_no_acknowledged_record(tmp_path):
     path = tmp_path / "pass.jsonl"
     proc = subprocess.Popen(

@@ -24,6 +24,8 @@ from vision.delays import DelayInjector
 from vision.sidecar import Sidecar
 from vision.trace import Observers, PassTrace
 
+pytestmark = pytest.mark.slow
+
 SCALE = 0.25
 ORIGIN = (52.2, 10.5)  # where the field frame's origin lies (lat, lon)
 HEADING = math.radians(35.0)  # the field's x axis, counter-clockwise from east

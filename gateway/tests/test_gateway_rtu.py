@@ -24,6 +24,7 @@ pytestmark = pytest.mark.skipif(
 S = 1_000_000_000
 
 
+@pytest.mark.process
 def test_rtu_path_retries_and_restart(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session], tmp_path: Path
 ) -> None:

@@ -48,6 +48,7 @@ def timing_in_plc(plc: SoftPlcProcess) -> dict[str, list[int]]:
     }
 
 
+@pytest.mark.process
 def test_targets_fire_on_time_and_plc_killed_and_restarted(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
@@ -136,6 +137,7 @@ def test_targets_fire_on_time_and_plc_killed_and_restarted(
         plc.close()
 
 
+@pytest.mark.process
 def test_fired_missed_and_cleared_fates_from_the_soft_plc(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
@@ -232,6 +234,7 @@ def test_fired_missed_and_cleared_fates_from_the_soft_plc(
         plc.close()
 
 
+@pytest.mark.process
 @pytest.mark.skipif(
     shutil.which("socat") is None, reason="socat not installed (make apt-test-deps)"
 )
@@ -276,6 +279,7 @@ def test_rtu_against_the_soft_plc(
         pair.close()
 
 
+@pytest.mark.process
 def test_python_m_gateway_end_to_end(zenoh_pair: tuple[zenoh.Session, zenoh.Session]) -> None:
     """The entry point as deployed: ``python -m gateway`` in its own process between the soft
     PLC and Zenoh; the HMI's commands (ack, AUTO) and the targets go over Zenoh only."""
@@ -349,6 +353,7 @@ def test_python_m_gateway_end_to_end(zenoh_pair: tuple[zenoh.Session, zenoh.Sess
             gw.wait(timeout=10)
 
 
+@pytest.mark.process
 def test_slow_link_to_the_soft_plc_never_fires_on_a_bad_clock(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:

@@ -13,10 +13,13 @@ from hmi.tests.browser import CHROMIUM, DevToolsPage
 from hmi.tests.scenes import technician_session
 from testkit.hmi_rig import password_of, rig, wait_state
 
-pytestmark = pytest.mark.skipif(
-    not CHROMIUM.exists(),
-    reason=f"{CHROMIUM} absent: install Debian's chromium (apt-get install -y chromium)",
-)
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        not CHROMIUM.exists(),
+        reason=f"{CHROMIUM} absent: install Debian's chromium (apt-get install -y chromium)",
+    ),
+]
 
 
 class _Texts(HTMLParser):

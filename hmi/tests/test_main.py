@@ -13,6 +13,8 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+import pytest
+
 from hmi.accounts import Role, verify_password
 from testkit.fake_gateway import FakeGateway, free_port
 from testkit.hmi_rig import TEST_ST_DIR, WAIT_S
@@ -62,6 +64,7 @@ def _state(opener: urllib.request.OpenerDirector, port: int) -> dict | None:
         return None
 
 
+@pytest.mark.process
 def test_first_run_creates_the_admin_and_the_accounts_commands(tmp_path: Path) -> None:
     accounts = tmp_path / "accounts.toml"
     proc = _hmi(
@@ -131,6 +134,7 @@ def test_first_run_creates_the_admin_and_the_accounts_commands(tmp_path: Path) -
     assert Role.parse("Technician") is Role.TECHNICIAN
 
 
+@pytest.mark.process
 def test_the_server_does_not_start_without_accounts(tmp_path: Path) -> None:
     proc = _hmi("--listen", f"127.0.0.1:{free_port()}")
     assert proc.returncode == 2
@@ -143,6 +147,7 @@ def test_the_server_does_not_start_without_accounts(tmp_path: Path) -> None:
     assert f"{bad}: accounts.ada:" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.process
 def test_the_process_serves_the_gateway_state_and_stops_on_sigterm(tmp_path: Path) -> None:
     port = free_port()
     accounts = tmp_path / "accounts.toml"
@@ -218,6 +223,7 @@ def test_the_process_serves_the_gateway_state_and_stops_on_sigterm(tmp_path: Pat
     assert any(e["action"] == "GET /api/state" and e["status"] == 401 for e in entries)
 
 
+@pytest.mark.process
 def test_a_bad_unit_file_is_named_and_exits_2(tmp_path: Path) -> None:
     bad = tmp_path / "unit.toml"
     bad.write_text("schema_version = 1\n[unit]\nname = 'x'\n")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import cv2
+import pytest
 
 from cameras.recording import ReplaySource
 from sim.cli import main
@@ -12,6 +13,7 @@ from sim.cli import main
 SMALL = ["--scale", "0.25", "--seed", "3", "--density", "30"]
 
 
+@pytest.mark.slow
 def test_render_show_oracle_score(tmp_path, capsys):
     rec = tmp_path / "rec"
     assert main(["render", *SMALL, "--duration", "0.3", "--out", str(rec)]) == 0

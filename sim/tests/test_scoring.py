@@ -188,6 +188,7 @@ def pass_world(cfg):
     return World(cfg, scen)
 
 
+@pytest.mark.slow
 def test_oracle_treats_every_weed_and_spares_crops(pass_world, tmp_path):
     """With the paper's 10 mm target radius as tolerance, perfect timing treats every weed.
 

@@ -114,6 +114,7 @@ CASES = [
 ]
 
 
+@pytest.mark.process
 @pytest.mark.parametrize(("module", "change"), CASES, ids=[f"{m}-{c[2]}" for m, c in CASES])
 def test_entry_points_print_one_message_with_file_line_and_key(
     tmp_path: Path, module: str, change: tuple[str, str, str]

@@ -96,6 +96,7 @@ def test_training_cli_segments_with_the_vision_overrides(tmp_path):
         main(["--vision", "split_core_mm"])  # not key=value
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAVE_TORCH, reason="training needs the train extra (torch)")
 def test_pixelwise_training_is_reproducible_from_its_seed(tmp_path):
     from unitconfig import load_unit_config

@@ -44,6 +44,7 @@ def cfg():
     return load_unit_config()
 
 
+@pytest.mark.slow
 def test_simulated_pass_targets_weeds_not_crops_over_zenoh(cfg, caplog) -> None:
     from sim import Scenario, World
 
@@ -120,6 +121,7 @@ def test_bad_frames_are_rejected_and_logged(cfg, caplog) -> None:
         Sidecar(cfg, object())
 
 
+@pytest.mark.process
 def test_entry_point_help_runs(tmp_path) -> None:
     out = subprocess.run(
         [sys.executable, "-m", "vision.sidecar", "--help"],
@@ -148,6 +150,7 @@ def test_entry_point_help_runs(tmp_path) -> None:
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
 
 
+@pytest.mark.process
 def test_the_simulator_is_offered_by_sim_sidecar_only(tmp_path) -> None:
     """``python -m vision.sidecar`` has the unit's cameras and the model; the simulator's cameras
     and truth detector come with ``python -m sim.sidecar``, which has every flag of the first."""
@@ -179,6 +182,7 @@ def test_the_simulator_is_offered_by_sim_sidecar_only(tmp_path) -> None:
     assert "unit.toml:" in out.stderr and "tracker.min_ncc" in out.stderr
 
 
+@pytest.mark.process
 def test_entry_point_runs_a_short_simulated_pass() -> None:
     port = free_port()
     out = subprocess.run(

@@ -83,6 +83,7 @@ def test_injected_clock_releases_results_after_the_delay_and_stamps_now(frames) 
         Sidecar(cfg, TruthDetector(), clock="sundial")
 
 
+@pytest.mark.slow
 def test_observer_sees_every_result_event_and_message_without_changing_them(frames) -> None:
     rec = Recorder()
     _, plain = _run(frames, "frame")

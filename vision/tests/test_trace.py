@@ -17,6 +17,8 @@ from vision.sidecar import Sidecar
 from vision.trace import Observers, PassTrace
 from vision.tracker.tracker import TrackerEvents
 
+pytestmark = pytest.mark.slow
+
 SCALE = 0.25
 
 

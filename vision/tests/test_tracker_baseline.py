@@ -31,6 +31,8 @@ from sim.tracker_eval import (
 )
 from unitconfig import load_unit_config
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def baseline() -> dict:

@@ -210,6 +210,7 @@ def _serve(args: list[str]) -> subprocess.Popen:
     )
 
 
+@pytest.mark.process
 def test_serve_runs_on_wall_time_and_stops_on_sigterm(write_st, free_port: int) -> None:
     p = write_st("good.st", GOOD)
     proc = _serve(
@@ -240,6 +241,7 @@ def test_serve_runs_on_wall_time_and_stops_on_sigterm(write_st, free_port: int) 
     assert "stopped" in err
 
 
+@pytest.mark.process
 def test_serve_rtu(write_st, pty_pair) -> None:
     """serve --rtu DEVICE --baud --device-id: Modbus RTU only, on the given id."""
     dev_server, dev_client = pty_pair
@@ -301,6 +303,7 @@ class _LogReader:
         return "".join(self.lines)
 
 
+@pytest.mark.process
 def test_serve_keeps_serving_in_fault(write_st, free_port: int) -> None:
     p = write_st("faults.st", FAULTS)
     proc = _serve([str(p), "--modbus", f"127.0.0.1:{free_port}", "--cycle", "5ms"])
@@ -326,6 +329,7 @@ def test_serve_keeps_serving_in_fault(write_st, free_port: int) -> None:
     assert "FAULT" in err and f"{p}:10" in err
 
 
+@pytest.mark.process
 def test_python_m_entry_point(write_st) -> None:
     p = write_st("bad.st", BAD)
     res = subprocess.run(

@@ -95,6 +95,7 @@ def test_a_program_without_coils_is_refused(tmp_path: Path) -> None:
         CoilTrace(rt, lambda rec: None)
 
 
+@pytest.mark.process
 def test_serve_force_and_trace(tmp_path: Path, free_port: int) -> None:
     src = _write(tmp_path, BLINK)
     out = tmp_path / "serve-trace.jsonl"

@@ -190,6 +190,7 @@ def test_random_modbus_requests(
     assert rt.get("main.scans") >= before
 
 
+@pytest.mark.slow
 @settings(FUZZ, max_examples=40)
 @given(frame=st.binary(min_size=1, max_size=300))
 def test_raw_malformed_frames(served, frame: bytes) -> None:

@@ -265,6 +265,7 @@ def test_frame_split_across_sends_is_served(rt) -> None:
         assert rt.get("main.mem[1]") == 8
 
 
+@pytest.mark.process
 def test_serve_rss_is_bounded_under_a_client_that_never_reads(tmp_path: Path) -> None:
     """``softplc serve`` in a subprocess, one client pipelining reads and never reading for 3 s
     (the server before back-pressure grew by about 100 MiB in 3 s): the server's RSS grows by
