@@ -140,8 +140,8 @@ def test_targets_taken_back_after_their_fire_time_get_a_final_fate(
     """A journal holding targets whose time passed while no gateway ran: one never sent is
     reported expired at once, one sent whose outcome is in the PLC's ring is reported from it,
     one sent whose outcome the ring no longer holds is reported 'outcome not known'."""
-    from gateway.targets import RESTORED_UNKNOWN
     from gateway.outcomes import OC_FIRED
+    from gateway.targets import RESTORED_UNKNOWN
 
     a, b = zenoh_pair
 
