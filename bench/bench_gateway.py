@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import logging
-import socket
 import statistics
 import subprocess
 import sys
@@ -32,6 +31,7 @@ import zenoh
 
 from gateway import messages as m
 from gateway.config import ZenohSettings
+from testkit.ports import free_port
 from testkit.softplc import SoftPlcProcess
 
 logger = logging.getLogger(__name__)
@@ -40,12 +40,6 @@ COMMAND = ".venv/bin/python -m bench.bench_gateway"
 UNIT = "benchunit"
 RATES = (1000, 2000, 3000)  # offered targets per second
 DURATION_S = 4.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class _Fates:
@@ -166,7 +160,7 @@ def _run_rate(session: zenoh.Session, rate: int, duration_s: float, id0: int) ->
 
 
 def run(rates: tuple[int, ...] = RATES, duration_s: float = DURATION_S) -> list[dict[str, Any]]:
-    zport = _free_port()
+    zport = free_port()
     with SoftPlcProcess(clock_offset_us=1_000_000_000, clock_drift_ppm=50, auto_inputs=True) as plc:
         gw = subprocess.Popen(
             [sys.executable, "-m", "gateway", "--unit", UNIT, "--modbus", f"127.0.0.1:{plc.port}",

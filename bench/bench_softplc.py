@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+from testkit.ports import free_port
+
 logger = logging.getLogger(__name__)
 
 REFERENCE = Path(__file__).parent / "reference" / "three_lists.st"
@@ -135,16 +137,10 @@ def _time_python(scans: int) -> tuple[float, float, HandWritten]:
     return (t1 - t0) / scans * 1e6, (c1 - c0) / scans * 1e6, hw
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _modbus_round_trip() -> tuple[float, float, bool]:
     from pymodbus.client import ModbusTcpClient
 
-    port = _free_port()
+    port = free_port()
     root = Path(__file__).resolve().parent.parent
     proc = subprocess.Popen(
         [

@@ -2,6 +2,7 @@
 production code never imports it (``.importlinter``).
 
 - :mod:`testkit.fake_plc`: a fake PLC speaking the mailbox protocol, with faults on cue.
+- :mod:`testkit.ports`: free loopback ports for the servers of tests and benchmarks.
 - :mod:`testkit.links`: link doubles (an RTU pseudo-terminal pair, a delaying TCP proxy).
 - :mod:`testkit.appdriver`: the PLC application on the soft PLC in this process, driven as the
   gateway and the machine do (the ST suites of ``plc/tests``, ``bench/bench_plc_app.py``).

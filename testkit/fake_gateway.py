@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import socket
 import threading
 import time
 from typing import Any
@@ -39,6 +38,7 @@ from gateway.messages import (
 )
 from hmi.bridge import zenoh_config
 from plc.interface import Mode
+from testkit.ports import free_port
 
 logger = logging.getLogger(__name__)
 
@@ -46,12 +46,6 @@ logger = logging.getLogger(__name__)
 MR_ACCEPTED, MR_NOT_MANUAL, MR_MOVING, MR_PENDING, MR_PULSE_BOUNDS = 1, 2, 3, 4, 5
 MAX_PULSE_MS = 1000
 MODE_SAFE, MODE_AUTO, MODE_MANUAL = Mode.SAFE, Mode.AUTO, Mode.MANUAL
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class FakeGateway:

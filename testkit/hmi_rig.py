@@ -15,7 +15,8 @@ import aiohttp
 
 from hmi.accounts import Account, AccountStore, Role, hash_password
 from hmi.server import CSRF_HEADER, HmiServer, HmiSettings
-from testkit.fake_gateway import FakeGateway, free_port
+from testkit.fake_gateway import FakeGateway
+from testkit.ports import free_port
 
 TEST_ST_DIR = Path(__file__).resolve().parent / "data" / "hmi_st_src"
 WAIT_S = 15.0

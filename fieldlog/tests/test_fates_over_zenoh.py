@@ -3,21 +3,15 @@
 from __future__ import annotations
 
 import json
-import socket
 import threading
 
 import pytest
 
 from fieldlog import FieldLog, read_journal, subscribe_fates
 from gateway.messages import Fate, FateMessage, encode, key_fates
+from testkit.ports import free_port
 
 zenoh = pytest.importorskip("zenoh")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _session(listen: list[str], connect: list[str]):
@@ -29,7 +23,7 @@ def _session(listen: list[str], connect: list[str]):
 
 
 def test_fates_published_by_the_gateway_are_logged(tmp_path):
-    port = _free_port()
+    port = free_port()
     flog = FieldLog(tmp_path / "log.jsonl", unit="u1")
     got = threading.Event()
     queue = flog.on_fate

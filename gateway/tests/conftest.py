@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import socket
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
@@ -21,12 +20,7 @@ from gateway.core import Gateway
 from plclink.link import ModbusTarget
 from plclink.plcmap import PlcMap
 from testkit.fake_plc import FakePlc
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from testkit.ports import free_port
 
 
 @pytest.fixture(scope="session")

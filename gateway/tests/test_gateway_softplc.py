@@ -288,7 +288,7 @@ def test_python_m_gateway_end_to_end(zenoh_pair: tuple[zenoh.Session, zenoh.Sess
     import sys
 
     from gateway.config import ZenohSettings
-    from gateway.tests.conftest import free_port
+    from testkit.ports import free_port
 
     helped = subprocess.run(
         [sys.executable, "-m", "gateway", "--help"], capture_output=True, text=True

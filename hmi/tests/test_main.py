@@ -16,8 +16,9 @@ from pathlib import Path
 import pytest
 
 from hmi.accounts import Role, verify_password
-from testkit.fake_gateway import FakeGateway, free_port
+from testkit.fake_gateway import FakeGateway
 from testkit.hmi_rig import TEST_ST_DIR, WAIT_S
+from testkit.ports import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 PASSWORD = "first-run-password"

@@ -17,9 +17,9 @@ from gateway.config import GatewayConfig, GatewaySection, ZenohSettings
 from gateway.core import Gateway
 from hmi.bridge import zenoh_config
 from plclink.link import ModbusTarget
-from testkit.fake_gateway import free_port
 from testkit.fake_plc import FakePlc
 from testkit.hmi_rig import rig, wait_state
+from testkit.ports import free_port
 
 MANUAL_KIND_NOZZLE = 2  # ManualRequest[1] for a nozzle pulse (docs/plc-interface.md)
 

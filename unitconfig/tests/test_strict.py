@@ -4,7 +4,6 @@ never a traceback. The entry points run as processes; each fails before starting
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +11,7 @@ from pathlib import Path
 import pytest
 from pydantic import BaseModel, ConfigDict, Field
 
+from testkit.ports import free_ports
 from unitconfig import DEFAULT_CONFIG_PATH, ConfigError, load_unit_config, parse_unit_config
 
 REPO = DEFAULT_CONFIG_PATH.parents[1]
@@ -87,17 +87,6 @@ def test_gateway_sections_refuse_a_bool() -> None:
 
 
 # ------------------------------------------------------------------ entry points, as processes
-def _free_ports(n: int) -> list[int]:
-    socks = [socket.socket() for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 BOOL_FOR_NUMBER = ("x_mm = -1150.0", "x_mm = true", "tools.spray.x_mm")
 
 CASES = [
@@ -128,7 +117,7 @@ def test_entry_points_print_one_message_with_file_line_and_key(
     else:
         text = DEFAULT_TEXT + new
     # should a process not refuse the file, it must not take a shared port or folder
-    zenoh_port, modbus_port, hmi_port = _free_ports(3)
+    zenoh_port, modbus_port, hmi_port = free_ports(3)
     text = text.replace('"tcp/127.0.0.1:7447"', f'"tcp/127.0.0.1:{zenoh_port}"')
     text = text.replace("port = 5020", f"port = {modbus_port}")
     extra = {"hmi": ["--listen", f"127.0.0.1:{hmi_port}"], "demo": ["--out", str(tmp_path)]}

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import logging
-import socket
 import subprocess
 import sys
 import threading
@@ -25,18 +24,13 @@ import pytest
 from gateway.messages import TargetMessage, decode_target
 from sim.tracker_eval import score_targets
 from sim.truth_detector import TruthDetector
+from testkit.ports import free_port
 from unitconfig import load_unit_config
 from vision.delays import DelayInjector
 from vision.sidecar import Sidecar, main, zenoh_config
 
 SPEED_MPS = 0.4
 SCALE = 0.25
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")

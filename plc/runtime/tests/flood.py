@@ -24,6 +24,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from testkit.ports import free_port
+
 logger = logging.getLogger(__name__)
 
 READ_125 = struct.pack(">BHH", 3, 1024, 125)  # 12 bytes sent, 259 bytes answered
@@ -40,12 +42,6 @@ def rss_kib(pid: int) -> int:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1])
     raise RuntimeError(f"no VmRSS for pid {pid}")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _wait_listening(port: int, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
@@ -86,7 +82,7 @@ def run(
     sample_every_s: float = 0.25,
 ) -> dict[str, Any]:
     """Serve ``files``, flood for ``seconds`` with a client that never reads, return figures."""
-    port = _free_port()
+    port = free_port()
     cmd = [python, "-m", "plc.runtime", "serve", *files, "--modbus", f"127.0.0.1:{port}"]
     cmd += ["--stats-every", "3600"]
     log = tempfile.TemporaryFile()  # the server's log, shown when it does not come up
