@@ -21,7 +21,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from plc.interface import ListIndex, StatusBit
+from plc.interface import LIST_COUNTERS, ListIndex, StatusBit
 
 logger = logging.getLogger(__name__)
 
@@ -246,8 +246,8 @@ STATUS_FLAGS = tuple(b.name.lower() for b in sorted(StatusBit, key=int))
 ``plc.interface``: ``auto``, ``manual``, ``safe``, ``fault_latched``, ``estop_active``,
 ``machine_enabled``, ``machine_stopped``, ``heartbeat_ok``, ``clock_sync_valid``)."""
 
-LIST_COUNTER_NAMES = ("accepted", "updated", "cancelled", "fired", "missed", "late", "rejected")
-"""The 7 counters per list in the PLC's ListCounters."""
+LIST_COUNTER_NAMES = LIST_COUNTERS
+"""The counters per list in the PLC's ListCounters, in register order (``plc.interface``)."""
 
 
 _COMMAND = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)

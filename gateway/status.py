@@ -78,6 +78,7 @@ class StatusRoom:
         view = await self._read(STATUS_READ)
         sw = view.get("StatusWord")
         lc = view.array("ListCounters")
+        n = len(m.LIST_COUNTER_NAMES)  # per list (CountersPerList)
         return {
             "status_word": sw,
             "flags": {name: bool(sw >> i & 1) for i, name in enumerate(m.STATUS_FLAGS)},
@@ -87,7 +88,7 @@ class StatusRoom:
             "scan_time_us": view.get("ScanTimeUs"),
             "pending_count": view.array("PendingCount"),
             "list_counters": {
-                lst.value: dict(zip(m.LIST_COUNTER_NAMES, lc[7 * i : 7 * i + 7], strict=True))
+                lst.value: dict(zip(m.LIST_COUNTER_NAMES, lc[n * i : n * (i + 1)], strict=True))
                 for lst, i in m.LIST_INDEX.items()
             },
             "shot_count": view.array("ShotCount"),

@@ -203,3 +203,15 @@ OUTCOME_HEADER_WORDS = 3
 """outcomes since start (UDINT, 2 words), entry written next"""
 OUTCOME_ENTRY_WORDS = 8
 """outcome, list, id (2), PLC time us (4)"""
+
+LIST_COUNTERS = (
+    "accepted",
+    "updated",
+    "cancelled",
+    "fired",
+    "missed",
+    "late",
+    "rejected",
+)
+"""The ``COUNTERS_PER_LIST`` counters of each list in ``ListCounters``, in register order
+(as ``PRG_Main`` writes them)."""

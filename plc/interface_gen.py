@@ -11,6 +11,7 @@ What is read (``plc/st_src/app``):
   (``F_TargetResultCode`` ...) writes for it, which must equal its position (IEC 61131-3's
   count, which docs/register-map.md shows); a member the function does not map, or maps to
   another value, is an error here;
+- the names of the counters per list, in the order ``PRG_Main`` writes them to ``ListCounters``;
 - the integer constants of ``GVL_Param`` (``VAR_GLOBAL CONSTANT`` of the configuration): those
   with a group prefix become one ``IntEnum`` / ``IntFlag`` each (``MbxOpAdd`` ->
   ``MbxOp.ADD``, ``StatusBitAuto`` -> ``StatusBit.AUTO``), the others module constants
@@ -177,7 +178,63 @@ def read_interface(paths: Sequence[Path] = (APP_DIR,)) -> dict[str, object]:
         groups[cls] = (base, members)
         grouped |= {p.name for p in params if p.name.startswith(prefix)}
     constants = [Member(snake(p.name), p.value, p.comment) for p in params if p.name not in grouped]
-    return {"enums": enums, "groups": groups, "constants": constants}
+    counters = _list_counters(pous.get("PRG_Main"))
+    per_list = next((c.value for c in constants if c.name == "COUNTERS_PER_LIST"), None)
+    if len(counters) != per_list:
+        raise InterfaceError(
+            f"PRG_Main writes {len(counters)} ListCounters per list, CountersPerList is {per_list}"
+        )
+    return {"enums": enums, "groups": groups, "constants": constants, "counters": counters}
+
+
+def _list_counters(main) -> list[str]:
+    """The names of the counters per list, in register order: ``PRG_Main``'s assignments
+    ``ListCounters[Base + k] := Lists[b].Name`` (``Base`` alone for k = 0), snake case."""
+    from plc.runtime import ast as A
+
+    if main is None:
+        raise InterfaceError("PRG_Main not declared: the ListCounters layout is read from it")
+
+    def walk(stmts):
+        for st in stmts:
+            yield st
+            for attr in ("body", "else_body"):
+                inner = getattr(st, attr, None)
+                if isinstance(inner, list):
+                    yield from walk(inner)
+            if isinstance(st, A.If):
+                for _, branch in st.branches:
+                    yield from walk(branch)
+
+    found: dict[int, str] = {}
+    for st in walk(main.body):
+        if not (
+            isinstance(st, A.Assign)
+            and isinstance(st.target, A.Index)
+            and isinstance(st.target.base, A.Name)
+            and st.target.base.name == "ListCounters"
+        ):
+            continue
+        (index,) = st.target.indices
+        if isinstance(index, A.Name):
+            k = 0
+        elif (
+            isinstance(index, A.BinOp)
+            and index.op == "+"
+            and isinstance(index.right, A.Literal)
+            and index.right.kind == "int"
+        ):
+            k = int(index.right.value)
+        else:
+            raise InterfaceError(f"PRG_Main: ListCounters index not Base [+ k] at {st.pos}")
+        if not isinstance(st.value, A.Member):
+            raise InterfaceError(f"PRG_Main: ListCounters[{k}] is not a list's counter at {st.pos}")
+        if k in found:
+            raise InterfaceError(f"PRG_Main: ListCounters[Base + {k}] written twice")
+        found[k] = snake(st.value.name).lower()
+    if sorted(found) != list(range(len(found))):
+        raise InterfaceError(f"PRG_Main: ListCounters offsets {sorted(found)} are not 0..n-1")
+    return [found[k] for k in range(len(found))]
 
 
 def _doc(text: str) -> str:
@@ -233,6 +290,16 @@ def render(paths: Sequence[Path] = (APP_DIR,)) -> str:
         out.append(f"{mem.name} = {mem.value}")
         if mem.comment:
             out.append(f'"""{_doc(mem.comment)}"""')
+    counters = spec["counters"]
+    assert isinstance(counters, list)
+    out += [
+        "",
+        "LIST_COUNTERS = (",
+        *(f'    "{c}",' for c in counters),
+        ")",
+        '"""The ``COUNTERS_PER_LIST`` counters of each list in ``ListCounters``, in register order',
+        '(as ``PRG_Main`` writes them)."""',
+    ]
     return "\n".join(out).rstrip() + "\n"
 
 

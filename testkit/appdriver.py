@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from plc.interface import (
+    LIST_COUNTERS,
     CommandBit,
     Fault,
     ListIndex,
@@ -44,7 +45,7 @@ MR_NONE, MR_RUNNING, MR_DONE, MR_MODE, MR_MOVING, MR_PENDING, MR_INVALID, MR_BUS
 MODE_SAFE, MODE_AUTO, MODE_MANUAL = Mode
 OC_NONE, OC_FIRED, OC_MISSED, OC_CLEARED = TargetOutcome
 CMD_ACK, CMD_AUTO, CMD_MANUAL, CMD_SAFE = CommandBit
-COUNTERS = ("accepted", "updated", "cancelled", "fired", "missed", "late", "rejected")
+COUNTERS = LIST_COUNTERS
 SIGNED = {"SINT", "INT", "DINT", "LINT"}
 
 

@@ -31,6 +31,9 @@ def test_codes_bits_and_layout_as_the_st_declares_them() -> None:
     assert pi.CommandBit.SAFE == 8 and pi.ListIndex.SPRAY == 2
     assert pi.MBX_HEADER_WORDS + pi.MBX_MAX_RECORDS * pi.MBX_RECORD_WORDS == 122
     assert pi.OUTCOME_HEADER_WORDS + pi.OUTCOME_RING_SIZE * pi.OUTCOME_ENTRY_WORDS == 123
+    assert spec["counters"] == list(pi.LIST_COUNTERS)
+    assert pi.LIST_COUNTERS[:2] == ("accepted", "updated") and pi.LIST_COUNTERS[-1] == "rejected"
+    assert len(pi.LIST_COUNTERS) == pi.COUNTERS_PER_LIST
 
 
 def _app_copy(tmp_path: Path) -> Path:
@@ -75,4 +78,23 @@ def test_a_status_bit_that_is_not_one_bit_is_refused(tmp_path: Path) -> None:
         encoding="utf-8",
     )
     with pytest.raises(InterfaceError, match="not one bit"):
+        read_interface([app])
+
+
+def test_list_counters_are_read_from_prg_main(tmp_path: Path) -> None:
+    app = _app_copy(tmp_path)
+    main_st = app / "POUs" / "Programs" / "PRG_Main.st"
+    text = main_st.read_text(encoding="utf-8")
+    swapped = text.replace(
+        "ListCounters[Base + 3] := Lists[b].Fired;", "ListCounters[Base + 3] := Lists[b].Missed;"
+    ).replace(
+        "ListCounters[Base + 4] := Lists[b].Missed;", "ListCounters[Base + 4] := Lists[b].Fired;"
+    )
+    assert swapped != text
+    main_st.write_text(swapped, encoding="utf-8")
+    assert read_interface([app])["counters"][3:5] == ["missed", "fired"]
+    main_st.write_text(
+        text.replace("    ListCounters[Base + 6] := Lists[b].Rejected;\n", ""), encoding="utf-8"
+    )
+    with pytest.raises(InterfaceError, match="6 ListCounters per list, CountersPerList is 7"):
         read_interface([app])
