@@ -19,10 +19,11 @@ import sys
 import time
 
 from clocksync import ClockSync, ClockSyncConfig
-from gateway.config import DEFAULT_ST
-from gateway.link import ModbusTarget, PlcLink
-from gateway.plcmap import PlcMap
-from gateway.testing import DelayProxy, SoftPlcProcess
+from plc.sources import softplc_program
+from plclink.link import ModbusTarget, PlcLink
+from plclink.plcmap import PlcMap
+from testkit.links import DelayProxy
+from testkit.softplc import SoftPlcProcess
 
 logger = logging.getLogger(__name__)
 
@@ -88,7 +89,7 @@ async def _measure(plc: SoftPlcProcess, pmap: PlcMap) -> dict:
 
 
 def main() -> list[dict]:
-    pmap = PlcMap.from_st([str(p) for p in DEFAULT_ST])
+    pmap = PlcMap.from_st(softplc_program())
     with SoftPlcProcess(clock_offset_us=OFFSET_US, clock_drift_ppm=DRIFT_PPM) as plc:
         r = asyncio.run(_measure(plc, pmap))
     logger.info("clocksync: %s", r)

@@ -2,7 +2,7 @@
 with p50/p99 latency, on loopback TCP.
 
 Three processes, as deployed: the soft PLC running the real application (1 ms scan,
-``gateway.softplc_harness``, inputs forced so AUTO is allowed), ``python -m gateway``, and this
+``testkit.softplc``, inputs forced so AUTO is allowed), ``python -m gateway``, and this
 process publishing ``TargetMessage``s on Zenoh and timing the ``FateMessage`` that reports the
 PLC's answer. Each target is an ADD, round robin over the 3 lists and 9 lanes, fire times 0.3-1.1 s
 ahead. The PLC answers every record (its result code is the acknowledgement); it can accept only
@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import logging
-import socket
 import statistics
 import subprocess
 import sys
@@ -32,7 +31,8 @@ import zenoh
 
 from gateway import messages as m
 from gateway.config import ZenohSettings
-from gateway.testing import SoftPlcProcess
+from testkit.ports import free_port
+from testkit.softplc import SoftPlcProcess
 
 logger = logging.getLogger(__name__)
 
@@ -40,12 +40,6 @@ COMMAND = ".venv/bin/python -m bench.bench_gateway"
 UNIT = "benchunit"
 RATES = (1000, 2000, 3000)  # offered targets per second
 DURATION_S = 4.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class _Fates:
@@ -166,7 +160,7 @@ def _run_rate(session: zenoh.Session, rate: int, duration_s: float, id0: int) ->
 
 
 def run(rates: tuple[int, ...] = RATES, duration_s: float = DURATION_S) -> list[dict[str, Any]]:
-    zport = _free_port()
+    zport = free_port()
     with SoftPlcProcess(clock_offset_us=1_000_000_000, clock_drift_ppm=50, auto_inputs=True) as plc:
         gw = subprocess.Popen(
             [sys.executable, "-m", "gateway", "--unit", UNIT, "--modbus", f"127.0.0.1:{plc.port}",

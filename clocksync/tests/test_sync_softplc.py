@@ -18,9 +18,10 @@ import pytest
 
 from clocksync import ClockSync, ClockSyncConfig
 from clocksync.__main__ import main, parse_args
-from gateway.link import ModbusTarget, PlcLink
-from gateway.testing import DelayProxy, SoftPlcProcess
 from gateway.tests.conftest import softplc_map
+from plclink.link import ModbusTarget, PlcLink
+from testkit.links import DelayProxy
+from testkit.softplc import SoftPlcProcess
 
 OFFSET_US = -123_456_789
 DRIFT_PPM = 50.0
@@ -32,6 +33,7 @@ def softplc() -> Iterator[SoftPlcProcess]:
         yield plc
 
 
+@pytest.mark.process
 def test_accuracy_claimed_uncertainty_and_degraded_link(softplc: SoftPlcProcess) -> None:
     pmap = softplc_map()
 
@@ -74,6 +76,7 @@ def test_accuracy_claimed_uncertainty_and_degraded_link(softplc: SoftPlcProcess)
     asyncio.run(body(softplc))
 
 
+@pytest.mark.process
 def test_command_line_prints_offset_drift_uncertainty(
     softplc: SoftPlcProcess, capsys: pytest.CaptureFixture[str]
 ) -> None:

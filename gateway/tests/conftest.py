@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import socket
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Iterator
@@ -14,18 +13,14 @@ from typing import Any
 import pytest
 import zenoh
 
+from clocksync.config import ClockSyncSection
 from gateway import messages as m
-from gateway.config import ClockSyncSection, GatewayConfig, GatewaySection, ZenohSettings
+from gateway.config import GatewayConfig, GatewaySection, ZenohSettings
 from gateway.core import Gateway
-from gateway.link import ModbusTarget
-from gateway.plcmap import PlcMap
-from gateway.testing import FakePlc
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from plclink.link import ModbusTarget
+from plclink.plcmap import PlcMap
+from testkit.fake_plc import FakePlc
+from testkit.ports import free_port
 
 
 @pytest.fixture(scope="session")
@@ -222,9 +217,9 @@ _PMAP: list[PlcMap] = []
 def softplc_map() -> PlcMap:
     """The real application's register map, parsed once per test session (about 1 s)."""
     if not _PMAP:
-        from gateway.config import DEFAULT_ST
+        from plc.sources import softplc_program
 
-        _PMAP.append(PlcMap.from_st([str(p) for p in DEFAULT_ST]))
+        _PMAP.append(PlcMap.from_st(softplc_program()))
     return _PMAP[0]
 
 

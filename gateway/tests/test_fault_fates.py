@@ -11,7 +11,6 @@ import zenoh
 
 from gateway import messages as m
 from gateway.journal import Journal
-from gateway.testing import FakePlc
 from gateway.tests.conftest import (
     FateLog,
     fake_plc_rig,
@@ -22,6 +21,7 @@ from gateway.tests.conftest import (
     unique_unit,
     until,
 )
+from testkit.fake_plc import FakePlc
 
 S = 1_000_000_000
 
@@ -140,8 +140,8 @@ def test_targets_taken_back_after_their_fire_time_get_a_final_fate(
     """A journal holding targets whose time passed while no gateway ran: one never sent is
     reported expired at once, one sent whose outcome is in the PLC's ring is reported from it,
     one sent whose outcome the ring no longer holds is reported 'outcome not known'."""
-    from gateway.core import RESTORED_UNKNOWN
     from gateway.outcomes import OC_FIRED
+    from gateway.targets import RESTORED_UNKNOWN
 
     a, b = zenoh_pair
 

@@ -13,9 +13,10 @@ import pytest
 import zenoh
 
 from gateway import messages as m
-from gateway.link import ModbusTarget
-from gateway.testing import FakePlc, SocatPair
 from gateway.tests.conftest import FateLog, make_config, running_gateway, target, unique_unit, until
+from plclink.link import ModbusTarget
+from testkit.fake_plc import FakePlc
+from testkit.links import SocatPair
 
 pytestmark = pytest.mark.skipif(
     shutil.which("socat") is None, reason="socat not installed (make apt-test-deps)"
@@ -23,6 +24,7 @@ pytestmark = pytest.mark.skipif(
 S = 1_000_000_000
 
 
+@pytest.mark.process
 def test_rtu_path_retries_and_restart(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session], tmp_path: Path
 ) -> None:

@@ -15,8 +15,6 @@ import pytest
 import zenoh
 
 from gateway import messages as m
-from gateway.link import ModbusTarget
-from gateway.testing import SocatPair, SoftPlcProcess
 from gateway.tests.conftest import (
     FateLog,
     enter_auto,
@@ -27,6 +25,9 @@ from gateway.tests.conftest import (
     unique_unit,
     until,
 )
+from plclink.link import ModbusTarget
+from testkit.links import SocatPair
+from testkit.softplc import SoftPlcProcess
 
 S = 1_000_000_000
 OFFSET_US = 3_000_000_000
@@ -47,6 +48,7 @@ def timing_in_plc(plc: SoftPlcProcess) -> dict[str, list[int]]:
     }
 
 
+@pytest.mark.process
 def test_targets_fire_on_time_and_plc_killed_and_restarted(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
@@ -135,6 +137,7 @@ def test_targets_fire_on_time_and_plc_killed_and_restarted(
         plc.close()
 
 
+@pytest.mark.process
 def test_fired_missed_and_cleared_fates_from_the_soft_plc(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
@@ -231,6 +234,7 @@ def test_fired_missed_and_cleared_fates_from_the_soft_plc(
         plc.close()
 
 
+@pytest.mark.process
 @pytest.mark.skipif(
     shutil.which("socat") is None, reason="socat not installed (make apt-test-deps)"
 )
@@ -275,6 +279,7 @@ def test_rtu_against_the_soft_plc(
         pair.close()
 
 
+@pytest.mark.process
 def test_python_m_gateway_end_to_end(zenoh_pair: tuple[zenoh.Session, zenoh.Session]) -> None:
     """The entry point as deployed: ``python -m gateway`` in its own process between the soft
     PLC and Zenoh; the HMI's commands (ack, AUTO) and the targets go over Zenoh only."""
@@ -283,7 +288,7 @@ def test_python_m_gateway_end_to_end(zenoh_pair: tuple[zenoh.Session, zenoh.Sess
     import sys
 
     from gateway.config import ZenohSettings
-    from gateway.tests.conftest import free_port
+    from testkit.ports import free_port
 
     helped = subprocess.run(
         [sys.executable, "-m", "gateway", "--help"], capture_output=True, text=True
@@ -348,13 +353,14 @@ def test_python_m_gateway_end_to_end(zenoh_pair: tuple[zenoh.Session, zenoh.Sess
             gw.wait(timeout=10)
 
 
+@pytest.mark.process
 def test_slow_link_to_the_soft_plc_never_fires_on_a_bad_clock(
     zenoh_pair: tuple[zenoh.Session, zenoh.Session],
 ) -> None:
     """The real PLC behind a link that answers in 8-24 ms: every request still works, but the
     clock cannot be bracketed well enough, so ClockSyncValid stays 0, the PLC refuses AUTO, and
     the targets are dropped and reported (expired) - none reaches a list."""
-    from gateway.testing import DelayProxy
+    from testkit.links import DelayProxy
 
     a, b = zenoh_pair
     pmap = softplc_map()

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import re
 
-from plc.regmap import ST_SRC
-from plc.tests.appdriver import AppPlc
+from plc.sources import ST_SRC
+from testkit.appdriver import AppPlc
 
 
 def test_array_bounds_match_the_parameters(plc: AppPlc) -> None:

@@ -9,8 +9,8 @@ is recorded for the tests to inspect.
 
 Run alone to look at the page::
 
-    python -m hmi.tests.fake_gateway --listen tcp/127.0.0.1:7447 --unit unit1
-    python -m hmi --unit unit1 --zenoh-connect tcp/127.0.0.1:7447 --st-dir hmi/tests/data/st_src
+    python -m testkit.fake_gateway --listen tcp/127.0.0.1:7447 --unit unit1
+    python -m hmi --unit unit1 --zenoh-connect tcp/127.0.0.1:7447 --st-dir testkit/data/hmi_st_src
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import socket
 import threading
 import time
 from typing import Any
@@ -38,19 +37,15 @@ from gateway.messages import (
     key_status,
 )
 from hmi.bridge import zenoh_config
+from plc.interface import Mode
+from testkit.ports import free_port
 
 logger = logging.getLogger(__name__)
 
-# Values of the test enumeration hmi/tests/data/st_src/E_ManualResult.st
+# Values of the test enumeration testkit/data/hmi_st_src/E_ManualResult.st
 MR_ACCEPTED, MR_NOT_MANUAL, MR_MOVING, MR_PENDING, MR_PULSE_BOUNDS = 1, 2, 3, 4, 5
 MAX_PULSE_MS = 1000
-MODE_SAFE, MODE_AUTO, MODE_MANUAL = 0, 1, 2
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+MODE_SAFE, MODE_AUTO, MODE_MANUAL = Mode.SAFE, Mode.AUTO, Mode.MANUAL
 
 
 class FakeGateway:

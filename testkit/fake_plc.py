@@ -1,7 +1,5 @@
-"""Test doubles for the gateway and clocksync: a link-degrading TCP proxy and a fake PLC.
+"""A fake PLC for the tests and benchmarks of the gateway and clocksync (not used in production).
 
-Not used in production. :class:`DelayProxy` sits between a Modbus master and a PLC on loopback
-and adds delay, jitter, or drops connections (tests and benchmarks of degraded links).
 :class:`FakePlc` is a minimal Modbus TCP server implementing the mailbox protocol of
 docs/plc-interface.md with fault injection (answers lost after the request was applied, slow
 answers, restarts); tests use it where the real soft PLC cannot be made to misbehave on cue.
@@ -12,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import random
 import struct
 import time
 from dataclasses import dataclass, field
@@ -25,7 +22,22 @@ from gateway.outcomes import (
     OC_MISSED,
     ring_size,
 )
-from gateway.plcmap import OUTCOME_RING, PlcMap, int_to_words, words_to_int
+from plc.interface import (
+    FIRE_TOLERANCE_US,
+    LANES_PER_RANK,
+    LIST_CAPACITY,
+    LIST_COUNT,
+    MBX_HEADER_WORDS,
+    MBX_MAX_RECORDS,
+    MBX_RECORD_WORDS,
+    ListIndex,
+    ManualResult,
+    MbxOp,
+    Mode,
+    StatusBit,
+    TargetResult,
+)
+from plclink.plcmap import OUTCOME_RING, PlcMap, int_to_words, words_to_int
 
 logger = logging.getLogger(__name__)
 
@@ -38,113 +50,6 @@ def crc16(data: bytes) -> bytes:
         for _ in range(8):
             crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
     return bytes([crc & 0xFF, crc >> 8])
-
-
-class SocatPair:
-    """Two linked pseudo-terminals (``socat``): ``a`` for the master, ``b`` for the PLC."""
-
-    def __init__(self, directory: str) -> None:
-        import os
-        import subprocess
-
-        self.a = os.path.join(directory, "ttyA")
-        self.b = os.path.join(directory, "ttyB")
-        self.proc = subprocess.Popen(
-            ["socat", f"pty,raw,echo=0,link={self.a}", f"pty,raw,echo=0,link={self.b}"],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        deadline = time.monotonic() + 5
-        while not (os.path.exists(self.a) and os.path.exists(self.b)):
-            if time.monotonic() > deadline or self.proc.poll() is not None:
-                raise RuntimeError("socat did not create the pseudo-terminal pair")
-            time.sleep(0.01)
-
-    def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(timeout=5)
-
-
-class DelayProxy:
-    """TCP proxy on 127.0.0.1: each chunk is forwarded after ``delay_s`` + U(0, ``jitter_s``),
-    order kept. ``drop_all()`` closes every connection; ``refuse`` rejects new ones."""
-
-    def __init__(self, upstream_port: int, delay_s: float = 0.0, jitter_s: float = 0.0) -> None:
-        self.upstream_port = upstream_port
-        self.delay_s = delay_s
-        self.jitter_s = jitter_s
-        self.refuse = False
-        self.port = 0
-        self._server: asyncio.Server | None = None
-        self._writers: set[asyncio.StreamWriter] = set()
-        self._handlers: set[asyncio.Task[None]] = set()
-        self._rng = random.Random(1)
-
-    async def start(self) -> int:
-        self._server = await asyncio.start_server(self._handle, "127.0.0.1", 0)
-        self.port = self._server.sockets[0].getsockname()[1]
-        return self.port
-
-    async def stop(self) -> None:
-        self.drop_all()
-        for t in list(self._handlers):
-            t.cancel()
-        await asyncio.gather(*self._handlers, return_exceptions=True)
-        if self._server is not None:
-            self._server.close()
-            await self._server.wait_closed()
-
-    def drop_all(self) -> None:
-        for w in list(self._writers):
-            w.close()
-        self._writers.clear()
-
-    async def _pipe(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        queue: asyncio.Queue[tuple[float, bytes]] = asyncio.Queue()
-
-        async def sender() -> None:
-            while True:
-                due, data = await queue.get()
-                wait = due - time.monotonic()
-                if wait > 0:
-                    await asyncio.sleep(wait)
-                writer.write(data)
-                await writer.drain()
-
-        task = asyncio.create_task(sender())
-        last_due = 0.0
-        try:
-            while data := await reader.read(65536):
-                due = time.monotonic() + self.delay_s + self._rng.uniform(0, self.jitter_s)
-                last_due = max(last_due, due)
-                queue.put_nowait((last_due, data))
-        except (ConnectionError, OSError):
-            pass
-        finally:
-            task.cancel()
-            writer.close()
-
-    async def _handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
-        if self.refuse:
-            writer.close()
-            return
-        try:
-            up_r, up_w = await asyncio.open_connection("127.0.0.1", self.upstream_port)
-        except OSError:
-            writer.close()
-            return
-        self._writers.update((writer, up_w))
-        task = asyncio.current_task()
-        if task is not None:
-            self._handlers.add(task)
-        try:
-            await asyncio.gather(self._pipe(reader, up_w), self._pipe(up_r, writer))
-        except asyncio.CancelledError:
-            pass
-        finally:
-            self._handlers.discard(task)  # type: ignore[arg-type]
-            self._writers.discard(writer)
-            self._writers.discard(up_w)
 
 
 @dataclass
@@ -220,14 +125,14 @@ class FakePlc:
     Each outcome goes into ``OutcomeRing`` as the application writes it (gateway/outcomes.py).
     """
 
-    fire_tolerance_us = 3000  # FireToleranceUs
+    fire_tolerance_us = FIRE_TOLERANCE_US
 
     def __init__(
         self,
         cycle_s: float = 0.001,
         clock_offset_us: int = 0,
         clock_drift_ppm: float = 0.0,
-        list_size: int = 64,
+        list_size: int = LIST_CAPACITY,
     ) -> None:
         self.map = PlcMap.from_located(fake_located(), "fake PLC")
         self.cycle_s = cycle_s
@@ -243,7 +148,7 @@ class FakePlc:
         self.port = 0
         self.restarts = 0
         self._rtu_fd: int | None = None
-        self.mode = 1  # AUTO (the real application needs inputs and a command for that)
+        self.mode = Mode.AUTO  # the real application needs inputs and a command for that
         self._t0_ns = time.monotonic_ns()
         self._server: asyncio.Server | None = None
         self._scan_task: asyncio.Task[None] | None = None
@@ -320,7 +225,7 @@ class FakePlc:
         seq = self.get("MbxRequest", 0)
         if seq != 0 and seq != self.last_seq and not self.mailbox_paused:
             self._apply_batch(seq, t)
-        if self.mode == 0:  # SAFE: lists cleared, as the application does
+        if self.mode == Mode.SAFE:  # lists cleared, as the application does
             for li, entries in enumerate(self.lists):
                 for tid in entries:
                     self._outcome(OC_CLEARED, li, tid, t)
@@ -330,7 +235,7 @@ class FakePlc:
             for tid, e in list(entries.items()):
                 if e.fire_us > t:
                     continue
-                if self.mode == 1 and not self.hold_fire:
+                if self.mode == Mode.AUTO and not self.hold_fire:
                     self.stats.fired[tid] = self.stats.fired.get(tid, 0) + 1
                     self._outcome(OC_FIRED, li, tid, t)
                 elif t > e.fire_us + self.fire_tolerance_us:
@@ -344,18 +249,20 @@ class FakePlc:
         if mid != self.last_manual:
             self.last_manual = mid
             self.set("ManualResult", mid, 0)
-            self.set("ManualResult", 1, 1)
+            self.set("ManualResult", ManualResult.RUNNING, 1)
         self.set("Mode", self.mode)
         valid = self.get("ClockSyncValid")
-        self.set("StatusWord", (1 << 7) | ((1 << 8) if valid else 0))
+        self.set(
+            "StatusWord", StatusBit.HEARTBEAT_OK | (StatusBit.CLOCK_SYNC_VALID if valid else 0)
+        )
 
     def _apply_batch(self, seq: int, t: int) -> None:
         self.last_seq = seq
-        n = min(self.get("MbxRequest", 1), 12)
-        base = self.map["MbxRequest"].address + 2
+        n = min(self.get("MbxRequest", 1), MBX_MAX_RECORDS)
+        base = self.map["MbxRequest"].address + MBX_HEADER_WORDS
         codes = []
         for i in range(n):
-            r = self.regs[base + 10 * i : base + 10 * i + 10]
+            r = self.regs[base + MBX_RECORD_WORDS * i : base + MBX_RECORD_WORDS * (i + 1)]
             op, li = r[0], r[1]
             tid = words_to_int(r[2:4], False)
             fire = words_to_int(r[4:8], True)
@@ -364,42 +271,47 @@ class FakePlc:
             self.stats.results.append((tid, op, codes[-1]))
         self.set("MbxResult", seq, 0)
         self.set("MbxResult", n, 1)
-        for i in range(12):
-            self.set("MbxResult", codes[i] if i < n else 0, 2 + i)
+        for i in range(MBX_MAX_RECORDS):
+            self.set("MbxResult", codes[i] if i < n else TargetResult.NONE, 2 + i)
         self.stats.batches_applied += 1
 
     def _apply_record(
         self, op: int, li: int, tid: int, fire: int, lane: int, dur: int, t: int
     ) -> int:
-        if li > 2 or lane > 8 or op not in (1, 2, 3):
-            return 7
+        if li >= LIST_COUNT or lane >= LANES_PER_RANK or op not in set(MbxOp):
+            return TargetResult.INVALID
         entries = self.lists[li]
-        if op in (1, 2) and self.mode != 1:
-            return 9  # NOT_AUTO
-        if op == 1:
+        if op in (MbxOp.ADD, MbxOp.UPDATE) and self.mode != Mode.AUTO:
+            return TargetResult.NOT_AUTO
+        if op == MbxOp.ADD:
             if tid in entries:  # pending: same content again is DUPLICATE, other content INVALID
                 e = entries[tid]
-                same = (e.fire_us, e.lane, e.duration_ms) == (fire, lane, dur if li == 2 else 0)
-                return 4 if same else 7
+                same = (e.fire_us, e.lane, e.duration_ms) == (fire, lane, self._dur(li, dur))
+                return TargetResult.DUPLICATE if same else TargetResult.INVALID
             if tid in self.done_ids:
-                return 4
+                return TargetResult.DUPLICATE
             if fire < t:
-                return 5
+                return TargetResult.LATE
             if len(entries) >= self.list_size:
-                return 6
-            entries[tid] = FakeEntry(li, fire, lane, dur if li == 2 else 0)
+                return TargetResult.FULL
+            entries[tid] = FakeEntry(li, fire, lane, self._dur(li, dur))
             self.stats.accepted[tid] = self.stats.accepted.get(tid, 0) + 1
-            return 1
+            return TargetResult.ACCEPTED
         if tid not in entries:
-            return 4 if tid in self.done_ids else 7
-        if op == 2:
+            return TargetResult.DUPLICATE if tid in self.done_ids else TargetResult.INVALID
+        if op == MbxOp.UPDATE:
             if fire < t:
-                return 5
-            entries[tid] = FakeEntry(li, fire, lane, dur if li == 2 else 0)
-            return 2
+                return TargetResult.LATE
+            entries[tid] = FakeEntry(li, fire, lane, self._dur(li, dur))
+            return TargetResult.UPDATED
         del entries[tid]
         self.done_ids.add(tid)
-        return 3
+        return TargetResult.CANCELLED
+
+    @staticmethod
+    def _dur(li: int, dur: int) -> int:
+        """A record's duration counts for the sprayers only (a stamp's stroke is the PLC's)."""
+        return dur if li == ListIndex.SPRAY else 0
 
     async def _scan_loop(self) -> None:
         next_t = time.monotonic()
@@ -565,122 +477,3 @@ class FakePlc:
             out = self.regs[raddr : raddr + rcount]
             return bytes([23, 2 * rcount]) + struct.pack(f">{rcount}H", *out)
         return bytes([fc | 0x80, 1])
-
-
-class SoftPlcProcess:
-    """The real soft PLC (``python -m gateway.softplc_harness``) as a child process.
-
-    ``truth`` holds (PC monotonic ns, PLC clock us) pairs; :meth:`true_plc_us` interpolates.
-    The child stops by itself when this object is closed (its stdin ends).
-    """
-
-    def __init__(
-        self,
-        clock_offset_us: int = 0,
-        clock_drift_ppm: float = 0.0,
-        port: int = 0,
-        rtu: str | None = None,
-        auto_inputs: bool = True,
-        tcp: bool = True,
-    ) -> None:
-        import subprocess
-        import sys
-
-        cmd = [sys.executable, "-m", "gateway.softplc_harness"]
-        if tcp:
-            cmd += ["--tcp", "--port", str(port)]
-        if rtu:
-            cmd += ["--rtu", rtu]
-        cmd += [
-            "--clock-offset-us",
-            str(clock_offset_us),
-            "--clock-drift-ppm",
-            str(clock_drift_ppm),
-        ]
-        if auto_inputs:
-            cmd.append("--auto-inputs")
-        self.cmd = cmd
-        self.clock_offset_us = clock_offset_us
-        self.clock_drift_ppm = clock_drift_ppm
-        import tempfile
-
-        self._stderr = tempfile.TemporaryFile(mode="w+")
-        self.proc = subprocess.Popen(
-            cmd,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=self._stderr,
-            text=True,
-            bufsize=1,
-        )
-        ready = self._reply()
-        if ready.get("event") != "ready":
-            raise RuntimeError(f"soft PLC harness did not start: {ready}")
-        self.port: int = ready["port"] or 0
-        self.truth: list[list[int]] = ready["truth"]
-
-    def _reply(self) -> dict:
-        import json
-
-        assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()
-        if not line:
-            self.proc.wait(timeout=5)
-            self._stderr.seek(0)
-            tail = "".join(self._stderr.readlines()[-12:])
-            raise RuntimeError(
-                f"soft PLC harness exited (code {self.proc.poll()}): {' '.join(self.cmd)}\n{tail}"
-            )
-        return json.loads(line)
-
-    def _ask(self, text: str) -> dict:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(text + "\n")
-        self.proc.stdin.flush()
-        return self._reply()
-
-    def refresh_truth(self) -> None:
-        self.truth = self.truth + self._ask("truth")["truth"]
-
-    def true_plc_us(self, pc_ns: int) -> float:
-        """The PLC clock at PC monotonic ``pc_ns``: the runtime's clock is exactly
-        ``offset + (1 + drift) * (t - t_start)``; the pairs give ``t_start``."""
-        import statistics
-
-        k = 1.0 + self.clock_drift_ppm * 1e-6
-        t_start = statistics.median(
-            t - (p - self.clock_offset_us) / k * 1000.0 for t, p in self.truth
-        )
-        return self.clock_offset_us + k * (pc_ns - t_start) / 1000.0
-
-    def force(self, name: str, value: object) -> None:
-        self._ask(f"force {name} {str(value).lower()}")
-
-    def get(self, name: str) -> object:
-        return self._ask(f"dump {name}")["value"]
-
-    def kill(self) -> None:
-        """SIGKILL: the PLC dies without a goodbye."""
-        self.proc.kill()
-        self.proc.wait()
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            try:
-                assert self.proc.stdin is not None
-                self.proc.stdin.close()
-                self.proc.wait(timeout=5)
-            except (OSError, ValueError):
-                pass
-            if self.proc.poll() is None:
-                self.proc.kill()
-                self.proc.wait()
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
-        self._stderr.close()
-
-    def __enter__(self) -> SoftPlcProcess:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
