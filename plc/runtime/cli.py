@@ -9,6 +9,8 @@ Commands (wherever FILES stands, a directory means every ``.st`` file below it):
                         [--max-connections 16] [--idle-timeout 60] [--write-high-water 65536]
                         [--write-low-water 16384] [--input-buffer 4096]
     softplc test DIRS [--junit out.xml] [--max-scans N]
+    softplc export --target openplc|plcopen-xml|codesys|twincat [-o FILE] [--app DIR]
+                   [--platform NAME|DIR]
 
 Exit codes: 0 ok, 1 diagnostics, faults or test failures, 2 usage. Diagnostics are printed to
 stderr as ``file:line:col: error: message``, every one, then a count.
@@ -327,6 +329,27 @@ def cmd_test(args: argparse.Namespace) -> int:
     return EXIT_FAIL if report.failed else EXIT_OK
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from plc.export import APP_DIR, TARGETS, ExportError, export
+
+    target = TARGETS[args.target]
+    try:
+        text = export(
+            target.name, app=Path(args.app) if args.app else APP_DIR, platform=args.platform
+        )
+    except ExportError as exc:
+        for line in exc.problems:
+            print(line, file=sys.stderr)
+        print(f"{len(exc.problems)} problem(s): nothing written for {target.name}", file=sys.stderr)
+        return EXIT_FAIL
+    if args.output in (None, "-"):
+        sys.stdout.write(text)
+    else:
+        Path(args.output).write_text(text, encoding="utf-8")
+        logger.info("wrote %s (%s, %d bytes)", args.output, target.summary, len(text))
+    return EXIT_OK
+
+
 # -- argument parsing --------------------------------------------------------------------------
 
 
@@ -462,6 +485,22 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--junit", help="write JUnit XML to this file")
     t.add_argument("--max-scans", type=int, default=1000, help="scans before a test times out")
     t.set_defaults(func=cmd_test)
+
+    from plc.export.targets import TARGET_HELP, TARGET_NAMES
+
+    e = sub.add_parser(
+        "export",
+        help="write the application for another runtime (OpenPLC, PLCopen XML, CODESYS, TwinCAT)",
+    )
+    e.add_argument("--target", required=True, choices=TARGET_NAMES, help=TARGET_HELP)
+    e.add_argument("-o", "--output", help="output file ('-' or absent: stdout)")
+    e.add_argument("--app", help="application directory (default plc/st_src/app)")
+    e.add_argument(
+        "--platform",
+        help="platform adapter: a folder name under plc/st_src/platform or a directory "
+        "(default: the target's own)",
+    )
+    e.set_defaults(func=cmd_export)
     return p
 
 

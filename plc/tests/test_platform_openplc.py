@@ -1,7 +1,8 @@
 """The OpenPLC adapter on the soft PLC: the PLC clock is OpenPLC's cycle counter (special register
 %ML1025) times the task interval, and the application fires on it, both as application + adapter
-directories and as the single file export_openplc.py makes for OpenPLC (located arrays expanded
-into located scalars at the same addresses, copied by two generated programs).
+directories and as the single file `softplc export --target openplc` makes for OpenPLC (located
+arrays expanded into located scalars at the same addresses, the resource's programs run as one
+generated program that owns the non-located globals).
 
 The soft PLC accepts %ML0..%ML1023 only (OpenPLC's special registers from %ML1024 on are not
 modelled), so the test loads a copy of platform/openplc with the counter moved to %ML1000 and
@@ -9,12 +10,11 @@ writes that register as OpenPLC's runtime would, once per cycle."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
 
+from plc.export import export
 from plc.regmap import APP_DIR, ST_SRC, registers_of
 from plc.runtime import load
 from plc.tests.appdriver import (
@@ -46,15 +46,8 @@ def openplc(tmp_path_factory: pytest.TempPathFactory) -> AppPlc:
 @pytest.fixture(scope="module")
 def exported(openplc: AppPlc, tmp_path_factory: pytest.TempPathFactory) -> AppPlc:
     """The single-file OpenPLC export (located arrays expanded), driven at the original addresses."""
-    spec = importlib.util.spec_from_file_location(
-        "export_openplc", OPENPLC_DIR / "export_openplc.py"
-    )
-    assert spec and spec.loader
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
     path = tmp_path_factory.mktemp("export") / "weeder.st"
-    path.write_text(module.export().replace(SPECIAL, EMULATED))
+    path.write_text(export("openplc").replace(SPECIAL, EMULATED))
     plc = AppPlc(load([str(path)], clock="virtual"))
     plc.exported_regs = plc.regs  # type: ignore[attr-defined]
     plc.regs = openplc.regs  # same addresses, the names of the application

@@ -98,6 +98,8 @@ VAR
     Banks : T_Banks;         (* actuators of each list, index = lane *)
     Timing : T_Timings;  (* effective timing of this scan *)
     OutcomeLog : ST_OutcomeLog;     (* state of OutcomeRing *)
+    Outcomes : T_OutcomeRing;       (* working copy of OutcomeRing, published when OutcomeLog.Total moved: MatIEC generates no valid C for a VAR_EXTERNAL passed to a function's VAR_IN_OUT *)
+    PublishedTotal : UDINT := 0;    (* OutcomeLog.Total when OutcomeRing was last published *)
     Heartbeat : FB_Heartbeat;
     ModeManager : FB_ModeManager;
     Mailbox : FB_Mailbox;
@@ -186,7 +188,7 @@ OutputsEnabled := ModeManager.ModeNow <> MODE_SAFE;
 IF NOT OutputsEnabled THEN
     FOR b := 0 TO ListCount - 1 DO
         IF Lists[b].PendingCount > 0 THEN
-            Cleared := F_ListClear(Lists := Lists, Outcomes := OutcomeRing, OutcomeLog := OutcomeLog,
+            Cleared := F_ListClear(Lists := Lists, Outcomes := Outcomes, OutcomeLog := OutcomeLog,
                 ListIndex := b, NowUs := NowUs, Capacity := ListCapacity, RingSize := RecentIdCount,
                 OutcomeSize := OutcomeRingSize, OutcomeHeaderWords := OutcomeHeaderWords,
                 OutcomeEntryWords := OutcomeEntryWords);
@@ -205,7 +207,7 @@ Mailbox(Request := MbxRequest, Result := MbxResult, Lists := Lists, Banks := Ban
     MbxRecordWords := MbxRecordWords, MbxOpAdd := MbxOpAdd, MbxOpUpdate := MbxOpUpdate,
     MbxOpCancel := MbxOpCancel, SprayMaxMs := SprayMaxMs, MaxAheadUs := MaxAheadUs);
 FOR b := 0 TO ListCount - 1 DO
-    Fired := F_ListFire(Lists := Lists, Banks := Banks, Outcomes := OutcomeRing,
+    Fired := F_ListFire(Lists := Lists, Banks := Banks, Outcomes := Outcomes,
         OutcomeLog := OutcomeLog, ListIndex := b, NowUs := NowUs,
         LeadUs := Timing[b].LeadUs, ToleranceUs := FireToleranceUs, Enabled := IsAuto,
         IsSpray := b = ListCount - 1, CylExtendUs := Timing[b].ExtendUs,
@@ -213,6 +215,10 @@ FOR b := 0 TO ListCount - 1 DO
         Capacity := ListCapacity, RingSize := RecentIdCount, OutcomeSize := OutcomeRingSize,
         OutcomeHeaderWords := OutcomeHeaderWords, OutcomeEntryWords := OutcomeEntryWords);
 END_FOR;
+IF OutcomeLog.Total <> PublishedTotal THEN
+    OutcomeRing := Outcomes;
+    PublishedTotal := OutcomeLog.Total;
+END_IF;
 AnyPending := Lists[0].PendingCount > 0 OR Lists[1].PendingCount > 0 OR Lists[2].PendingCount > 0;
 
 (* 5. manual checks *)
