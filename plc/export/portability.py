@@ -13,7 +13,7 @@ are found before a file is written, each as ``file:line: what ... ; expected ...
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 from plc.runtime import ast as A
 
@@ -67,11 +67,16 @@ def _blocks(s: Source) -> Iterator[tuple[A.VarBlock, A.POU | None]]:
         yield g.block, None
 
 
-def strict_problems(sources: list[Source]) -> list[str]:
-    """Every construct of ``sources`` that MatIEC (default flags) refuses; empty when none."""
+def strict_problems(sources: list[Source], extra_functions: Iterable[str] = ()) -> list[str]:
+    """Every construct of ``sources`` that MatIEC (default flags) refuses; empty when none.
+
+    ``extra_functions``: names of functions declared elsewhere (a runtime's natives, a test
+    library) whose calls are checked too.
+    """
     fbs = {p.name.upper() for s in sources for p in s.unit.pous if p.kind == "FUNCTION_BLOCK"}
     fbs |= STANDARD_FBS
     functions = {p.name.upper() for s in sources for p in s.unit.pous if p.kind == "FUNCTION"}
+    functions |= {f.upper() for f in extra_functions}
     out: list[str] = []
 
     def spec_problems(where: str, spec: A.TypeSpec) -> None:

@@ -9,8 +9,12 @@ which need its globals, are left out.)"""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from plc.export.portability import strict_problems
+from plc.export.sources import read
 from plc.regmap import APP_DIR, ST_SRC
-from plc.runtime.st_testing import run_tests
+from plc.runtime.st_testing import declaration_natives, run_tests
 
 UNIT_SOURCES = [
     APP_DIR / "DUTs",
@@ -35,3 +39,15 @@ def test_st_unit_tests_pass() -> None:
     assert EXPECTED_SUITES <= suites, suites
     assert report.failed == 0, "\n".join(report.failure_lines())
     assert report.passed >= 20  # every TEST() of the suites ran to TEST_FINISHED
+
+
+def test_suites_assign_every_function_result(tmp_path: Path) -> None:
+    """Portable form: no function (test API included) called as a statement, which MatIEC's
+    default flags refuse (``TEST_FINISHED();`` needs ``-i -b``); ``Ok := TEST_FINISHED();``."""
+    natives = list(declaration_natives())
+    assert strict_problems(read(UNIT_SOURCES), extra_functions=natives) == []
+    suite = ST_SRC / "tests" / "FB_TestHeartbeat.st"
+    bare = tmp_path / suite.name
+    bare.write_text(suite.read_text().replace("Ok := TEST_FINISHED();", "TEST_FINISHED();"))
+    problems = strict_problems(read([bare]), extra_functions=natives)
+    assert problems and all("TEST_FINISHED called as a statement" in p for p in problems)

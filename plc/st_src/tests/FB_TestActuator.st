@@ -24,7 +24,7 @@ IF TEST('ShotTiming') THEN
     Fault := F_ActuatorStep(Banks := Banks, BankIndex := 0, Lane := 0, NowUs := 71000, Retracted := FALSE, SensorTimeoutUs := 250000);
     Ok := AssertTrue(Condition := Banks[0].Act[0].Phase = ACT_READY, Message := 'ready after recover time');
     Ok := AssertFalse(Condition := Fault, Message := 'no fault without sensor');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('RetractedSensor') THEN
     Banks := FreshBanks;
@@ -36,7 +36,7 @@ IF TEST('RetractedSensor') THEN
     Fault := F_ActuatorStep(Banks := Banks, BankIndex := 0, Lane := 0, NowUs := 120000, Retracted := TRUE, SensorTimeoutUs := 250000);
     Ok := AssertTrue(Condition := Banks[0].Act[0].Phase = ACT_READY, Message := 'ready when the sensor reports retracted');
     Ok := AssertFalse(Condition := Fault, Message := 'no fault');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('SensorTimeout') THEN
     Banks := FreshBanks;
@@ -49,7 +49,7 @@ IF TEST('SensorTimeout') THEN
     Ok := AssertTrue(Condition := Fault, Message := 'fault at valve off + timeout');
     Ok := AssertTrue(Condition := Banks[0].Act[0].Phase = ACT_RECOVER, Message := 'stays unavailable');
     Ok := AssertFalse(Condition := Banks[0].Act[0].ValveOn, Message := 'valve off');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('OffCutsShot') THEN
     Banks := FreshBanks;
@@ -61,6 +61,6 @@ IF TEST('OffCutsShot') THEN
     Fault := F_ActuatorStep(Banks := Banks, BankIndex := 0, Lane := 0, NowUs := 40000, Retracted := FALSE, SensorTimeoutUs := 250000);
     Ok := AssertTrue(Condition := Banks[0].Act[0].Phase = ACT_READY, Message := 'ready after it');
     Ok := AssertFalse(Condition := F_ActuatorOff(Banks := Banks, BankIndex := 0, Lane := 0, NowUs := 50000, SensorTimeoutUs := 250000), Message := 'nothing to cut');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK

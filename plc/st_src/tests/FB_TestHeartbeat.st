@@ -17,6 +17,6 @@ IF TEST('WatchdogTimeout') THEN
     Ok := AssertTrue(Condition := Hb.Ok, Message := 'back with the next change');
     Hb(Value := 1, NowUs := 700000, TimeoutUs := 500000);
     Ok := AssertTrue(Condition := Hb.Ok, Message := 'any change counts (wrap, restart)');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK

@@ -16,7 +16,7 @@ IF TEST('StartsSafeAndEntersAuto') THEN
     Mm(CommandWord := 2, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 3000);
     Ok := AssertTrue(Condition := Mm.ModeNow = MODE_AUTO, Message := 'AUTO on the rising edge of bit 1');
     Ok := AssertTrue(Condition := Mm.Fault = FLT_NONE, Message := 'no fault');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('FaultLatchAndAck') THEN
     Mm(CommandWord := 2, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := FALSE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 4000);
@@ -37,7 +37,7 @@ IF TEST('FaultLatchAndAck') THEN
     Mm(CommandWord := 2, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 10000);
     Ok := AssertTrue(Condition := Mm.ModeNow = MODE_AUTO, Message := 'AUTO again');
     Ok := AssertEquals_DINT(Expected := 1, Actual := Mm.FaultCount, Message := 'one fault counted');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('ManualWithoutClockSyncAndSafeRequest') THEN
     Mm3(CommandWord := 4, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := FALSE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 0);
@@ -47,14 +47,14 @@ IF TEST('ManualWithoutClockSyncAndSafeRequest') THEN
     Mm3(CommandWord := 12, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := FALSE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 2000);
     Ok := AssertTrue(Condition := Mm3.ModeNow = MODE_SAFE, Message := 'bit 3 requests SAFE');
     Ok := AssertTrue(Condition := Mm3.Fault = FLT_NONE, Message := 'without a fault');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('GuardTripsInAnyMode') THEN
     Mm4(CommandWord := 0, EStopOk := FALSE, MachineEnable := FALSE, HeartbeatOk := FALSE, ClockSyncOk := FALSE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 0);
     Ok := AssertTrue(Condition := Mm4.Fault = FLT_NONE, Message := 'conditions alone latch nothing in SAFE');
     Mm4(CommandWord := 0, EStopOk := FALSE, MachineEnable := FALSE, HeartbeatOk := FALSE, ClockSyncOk := FALSE, MaxOnTrip := TRUE, SensorFault := FALSE, NowUs := 1000);
     Ok := AssertTrue(Condition := Mm4.Fault = FLT_MAX_ON_TIME, Message := 'max on-time latched in SAFE');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('AckRefusedInTheScanTheGuardStillTrips') THEN
     (* the acknowledge itself is refused in a scan the guard still trips (not cleared for that
@@ -66,6 +66,6 @@ IF TEST('AckRefusedInTheScanTheGuardStillTrips') THEN
     Mm5(CommandWord := 0, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 2000);
     Mm5(CommandWord := 1, EStopOk := TRUE, MachineEnable := TRUE, HeartbeatOk := TRUE, ClockSyncOk := TRUE, MaxOnTrip := FALSE, SensorFault := FALSE, NowUs := 3000);
     Ok := AssertTrue(Condition := Mm5.Fault = FLT_NONE, Message := 'ack clears once the guard is quiet');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK

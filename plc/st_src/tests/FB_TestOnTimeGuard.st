@@ -19,7 +19,7 @@ IF TEST('CylinderLimit') THEN
     Ok := AssertEquals_INT(Expected := 4, Actual := Guard.TrippedIndex, Message := 'names the valve');
     Guard(Valve := Valve, NowUs := 201000, PublishedUs := 200000, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
     Ok := AssertFalse(Condition := Guard.Tripped, Message := 'trip is per scan');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('NozzleLimitAndRestart') THEN
     Valve[20] := TRUE;
@@ -34,7 +34,7 @@ IF TEST('NozzleLimitAndRestart') THEN
     Ok := AssertFalse(Condition := Guard.Tripped, Message := 'the on time restarts after an off');
     Guard(Valve := Valve, NowUs := 1570000, PublishedUs := 1569999, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
     Ok := AssertTrue(Condition := Guard.Tripped, Message := 'nozzle tripped at its limit');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('FirstNozzleGetsTheNozzleLimit') THEN
     (* valve 18 is nozzle 0: a legal 250 ms spray must not trip at the cylinders' 200 ms; valve 17
@@ -55,6 +55,6 @@ IF TEST('FirstNozzleGetsTheNozzleLimit') THEN
     NozzleGuard(Valve := Bits, NowUs := 300000, PublishedUs := 299999, CylMaxOnUs := 200000, NozzleMaxOnUs := 300000, FirstNozzle := 18);
     Ok := AssertTrue(Condition := NozzleGuard.Tripped, Message := 'nozzle 0 tripped at the nozzle limit');
     Ok := AssertEquals_INT(Expected := 18, Actual := NozzleGuard.TrippedIndex, Message := 'nozzle 0 is named');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK

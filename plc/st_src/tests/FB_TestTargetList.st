@@ -48,7 +48,7 @@ IF TEST('AddResults') THEN
     Ok := AssertEquals_DINT(Expected := 2, Actual := Lists[0].Accepted, Message := 'accepted counter');
     Ok := AssertEquals_DINT(Expected := 1, Actual := Lists[0].Late, Message := 'late counter');
     Ok := AssertEquals_DINT(Expected := 8, Actual := Lists[0].Rejected, Message := 'rejected counter');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('BusyWindowAndFull') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -72,7 +72,7 @@ IF TEST('BusyWindowAndFull') THEN
     Res := F_TestApply(Lists := Lists, Banks := Banks, Op := MBX_ADD, Id := 999, FireUs := 500000, Lane := 1, DurationMs := 0, NowUs := 0, LeadUs := 0, IsSpray := FALSE);
     Ok := AssertTrue(Condition := Res = TR_FULL, Message := 'FULL');
     Ok := AssertEquals_UDINT(Expected := 100, Actual := Lists[0].Slot[0].Id, Message := 'nothing overwritten');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('UpdateCancel') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -97,7 +97,7 @@ IF TEST('UpdateCancel') THEN
     Ok := AssertTrue(Condition := Res = TR_INVALID, Message := 'cancel of an unknown id');
     Ok := AssertEquals_DINT(Expected := 1, Actual := Lists[0].Updated, Message := 'updated counter');
     Ok := AssertEquals_DINT(Expected := 1, Actual := Lists[0].Cancelled, Message := 'cancelled counter');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('FireOnTimeAndMiss') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -125,7 +125,7 @@ IF TEST('FireOnTimeAndMiss') THEN
     Ok := AssertEquals_INT(Expected := 0, Actual := Fired, Message := 'never fired late');
     Ok := AssertEquals_DINT(Expected := 1, Actual := Lists[0].Missed, Message := 'missed counter');
     Ok := AssertEquals_DINT(Expected := 1, Actual := Lists[0].Fired, Message := 'fired counter');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('BusyActuatorWithinTolerance') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -140,7 +140,7 @@ IF TEST('BusyActuatorWithinTolerance') THEN
     Fired := F_ListFire(Lists := Lists, Banks := Banks, Outcomes := Ring, OutcomeLog := RingState, ListIndex := 0, NowUs := 80000, LeadUs := 0, ToleranceUs := 3000, Enabled := TRUE, IsSpray := FALSE, CylExtendUs := 40000, CylRetractUs := 40000, NozzleMinOffUs := 0, Capacity := 64, RingSize := 128, OutcomeSize := 15, OutcomeHeaderWords := 3, OutcomeEntryWords := 8);
     Ok := AssertEquals_INT(Expected := 1, Actual := Fired, Message := 'fires 1 ms late, within the tolerance');
     Ok := AssertEquals_LINT(Expected := 1000, Actual := Lists[0].LastFiredDelayUs, Message := 'delay recorded');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('ClearCountsMissedAndRemembers') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -151,7 +151,7 @@ IF TEST('ClearCountsMissedAndRemembers') THEN
     Ok := AssertEquals_DINT(Expected := 2, Actual := Lists[0].Missed, Message := 'counted missed');
     Res := F_TestApply(Lists := Lists, Banks := Banks, Op := MBX_ADD, Id := 52, FireUs := 500000, Lane := 1, DurationMs := 0, NowUs := 0, LeadUs := 0, IsSpray := FALSE);
     Ok := AssertTrue(Condition := Res = TR_DUPLICATE, Message := 'a cleared id never fires later');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('RecentRingWraps') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -168,7 +168,7 @@ IF TEST('RecentRingWraps') THEN
     Res := F_TestApply(Lists := Lists, Banks := Banks, Op := MBX_ADD, Id := 1127, FireUs := 500000, Lane := 0, DurationMs := 0, NowUs := 0, LeadUs := 0, IsSpray := FALSE);
     Ok := AssertTrue(Condition := Res = TR_DUPLICATE, Message := 're-added id from the last slot is DUPLICATE, never a second shot');
     Ok := AssertEquals_INT(Expected := 0, Actual := Lists[0].PendingCount, Message := 'nothing pending after the re-add');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('OutcomeFired') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -184,7 +184,7 @@ IF TEST('OutcomeFired') THEN
     Ok := AssertEquals_UDINT(Expected := 70001, Actual := F_WordsToUdint(High := Ring[5], Low := Ring[6]), Message := 'entry 0: id');
     Ok := AssertEquals_LINT(Expected := 5000100250, Actual := F_WordsToLint(W3 := Ring[7], W2 := Ring[8], W1 := Ring[9], W0 := Ring[10]), Message := 'entry 0: the firing scan clock');
     Ok := AssertEquals_UDINT(Expected := 1, Actual := RingState.Total, Message := 'log count');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('OutcomeMissed') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -199,7 +199,7 @@ IF TEST('OutcomeMissed') THEN
     Ok := AssertEquals_UDINT(Expected := 70002, Actual := F_WordsToUdint(High := Ring[5], Low := Ring[6]), Message := 'entry 0: id');
     Ok := AssertEquals_LINT(Expected := 193001, Actual := F_WordsToLint(W3 := Ring[7], W2 := Ring[8], W1 := Ring[9], W0 := Ring[10]), Message := 'entry 0: the scan that gave it up');
     Ok := AssertEquals_DINT(Expected := 1, Actual := Lists[0].Missed, Message := 'missed counter');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('OutcomeCleared') THEN
     Lists := FreshLists; Banks := FreshBanks; Ring := FreshRing; RingState := FreshRingState;
@@ -218,7 +218,7 @@ IF TEST('OutcomeCleared') THEN
     Ok := AssertEquals_UDINT(Expected := 70004, Actual := F_WordsToUdint(High := Ring[13], Low := Ring[14]), Message := 'entry 1: id');
     Removed := F_ListClear(Lists := Lists, Outcomes := Ring, OutcomeLog := RingState, ListIndex := 2, NowUs := 301000, Capacity := 64, RingSize := 128, OutcomeSize := 15, OutcomeHeaderWords := 3, OutcomeEntryWords := 8);
     Ok := AssertEquals_UDINT(Expected := 2, Actual := RingState.Total, Message := 'clearing an empty list adds nothing');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 IF TEST('OutcomeRingWrapsAndCounts') THEN
     Ring := FreshRing; RingState := FreshRingState;
@@ -241,6 +241,6 @@ IF TEST('OutcomeRingWrapsAndCounts') THEN
     Ok := AssertEquals_WORD(Expected := 0, Actual := Ring[0], Message := 'high word 0');
     Ok := AssertEquals_WORD(Expected := 0, Actual := Ring[1], Message := 'low word 0');
     Ok := AssertEquals_LINT(Expected := -1, Actual := F_WordsToLint(W3 := Ring[23], W2 := Ring[24], W1 := Ring[25], W0 := Ring[26]), Message := 'a negative time in twos complement');
-    TEST_FINISHED();
+    Ok := TEST_FINISHED();
 END_IF;
 END_FUNCTION_BLOCK
