@@ -81,7 +81,7 @@ class _Ctx:
         self.hot: set[VarInfo] = set()  # used inside a loop (or a FOR variable)
         self.index: dict[VarInfo, int] = {}
         self.order: list[VarInfo] = []
-        self.elem_cache: dict[tuple[int, int], str] = {}  # (id(array var), id(index var)) -> local
+        self.elem_cache: dict[Any, str] = {}  # _path_info key of a bound object -> its local
         self.loops: list[_Loop] = []
         self.tmp = 0
 
@@ -620,7 +620,7 @@ class Compiler:
                 base, lo = direct
                 el = ctx.new_tmp("_el")
                 arr = self.var_ref(base)
-                key = (id(base), id(v))
+                key = (id(base), (("I", id(v)),))  # the key _path_info gives base[v]
                 ctx.elem_cache[key] = el
                 del self.lines[mark:], self.line_map[mark:]  # the 'for ... in range': replaced
                 self.out(ind, f"{el} = None", s.pos)
@@ -638,6 +638,33 @@ class Compiler:
                 self.out(ind, "except BaseException:")
                 self.out(ind + 1, f"if {el} is not None: {target} = {arr}.index({el}) + {lo}")
                 self.out(ind + 1, "raise")
+                return
+            guard = None if v in ctx.ranges else self._index_guard(s.body, v, r)
+            if guard is not None:
+                # bounds known only at run time: when the range and the loop-invariant index
+                # variables lie inside the bounds of every array they index (checked once),
+                # run a copy of the body without those index checks; otherwise the checked one
+                cond, known = guard
+                del self.lines[mark:], self.line_map[mark:]  # the 'for': emitted per branch
+                self.out(ind, f"if {cond}:", s.pos)
+                before = {w: ctx.ranges.get(w) for w in known}
+                ctx.ranges.update(known)
+                inv = tuple(w for w in known if w is not v)
+                self._range_loop(s, v, r, target, loopvar, is_local, start, step, ind + 1, inv)
+                for w, old in before.items():
+                    if old is None:
+                        ctx.ranges.pop(w, None)
+                    else:
+                        ctx.ranges[w] = old
+                self.out(ind, "else:", s.pos)
+                ctx.loops.pop()
+                ctx.loops.append(_Loop([]))
+                self._range_loop(s, v, r, target, loopvar, is_local, start, step, ind + 1)
+                ctx.loops.pop()
+                if saved is None:
+                    ctx.ranges.pop(v, None)
+                else:
+                    ctx.ranges[v] = saved
                 return
             cached = self._cache_elements(s.body, v, ind + 1)
             self.block(s.body, ind + 1)
@@ -664,6 +691,69 @@ class Compiler:
         self.block(s.body, ind + 1)
         ctx.loops.pop()
         self.out(ind + 1, inc, s.pos)
+
+    def _range_loop(
+        self,
+        s: A.For,
+        v: VarInfo,
+        r: str,
+        target: str,
+        loopvar: str,
+        is_local: bool,
+        start: str,
+        step: str,
+        ind: int,
+        invariants: tuple[VarInfo, ...] = (),
+    ) -> None:
+        """``for`` over range ``r`` with the body, then the control variable's final value;
+        elements indexed by the loop-invariant ``invariants`` (known in range) bound before it."""
+        ctx = self.ctx
+        hoisted = self._cache_elements(s.body, v, ind, invariant=True) if invariants else []
+        self.out(ind, f"for {loopvar} in {r}:", s.pos)
+        if not is_local:
+            self.out(ind + 1, f"{target} = {loopvar}", s.pos)
+        cached = self._cache_elements(s.body, v, ind + 1)
+        self.block(s.body, ind + 1)
+        for key in cached + hoisted:
+            ctx.elem_cache.pop(key, None)
+        self.out(ind, "else:")
+        self.out(ind + 1, f"{target} = {wrap_code(f'{start} + len({r}) * {step}', v.type)}")
+
+    def _index_guard(
+        self, body: list[A.Stmt], v: VarInfo, r: str
+    ) -> tuple[str, dict[VarInfo, tuple[int, int]]] | None:
+        """The run-time condition under which every array index in ``body`` that is the loop
+        variable ``v``, or a plain local variable the body never writes, is inside its array's
+        bounds, and the ranges that then hold; None when ``v`` indexes no array.
+
+        Only variables of this POU count (not globals, not VAR_IN_OUT: another name could change
+        them while the loop runs)."""
+        ctx = self.ctx
+        bounds: dict[VarInfo, tuple[int, int]] = {}
+        for e in _walk_exprs(body):
+            if not isinstance(e, A.Index) or not isinstance(e.base.ty, T.ArrayType):
+                continue
+            for ix, (lo, hi) in zip(e.indices, e.base.ty.dims, strict=True):
+                if not isinstance(ix, A.Name) or not isinstance(ix.sym, VarInfo):
+                    continue
+                w = ix.sym
+                if w is not v:
+                    if w in ctx.ranges or w.owner is None or w.global_ref is not None:
+                        continue
+                    if w.kind == "VAR_IN_OUT" or not isinstance(T.base_of(w.type), T.ElemType):
+                        continue
+                    if T.base_of(w.type).kind != "int" or _assigns_var(body, w):
+                        continue
+                old = bounds.get(w, (lo, hi))
+                bounds[w] = (max(old[0], lo), min(old[1], hi))
+        if v not in bounds or any(lo > hi for lo, hi in bounds.values()):
+            return None
+        lo, hi = bounds[v]
+        conds = [f"(not {r} or ({lo} <= {r}[0] <= {hi} and {lo} <= {r}[-1] <= {hi}))"]
+        for w, (wlo, whi) in bounds.items():
+            if w is not v:
+                conds.append(f"{wlo} <= {self.var_ref(w)} <= {whi}")
+        return " and ".join(conds), bounds
 
     def cond(self, e: A.Expr) -> str:
         return self.expr(e)
@@ -708,46 +798,63 @@ class Compiler:
             return None
         return base, lo
 
-    def _cache_elements(self, body: list[A.Stmt], v: VarInfo, ind: int) -> list[tuple[int, int]]:
-        """Bind ``arr[i]`` (i the loop variable, element a struct/FB) to a local once per
-        iteration when the index is provably in range and the body never replaces the element
-        or the array: the element object is the same for the whole iteration."""
+    def _cache_elements(
+        self, body: list[A.Stmt], v: VarInfo, ind: int, invariant: bool = False
+    ) -> list[Any]:
+        """Bind aggregate objects the loop body reaches through in-range indexes to locals.
+
+        With ``invariant`` False: paths that index with the loop variable ``v`` (``arr[i]``,
+        ``Lists[b].Slot[i]``), bound once per iteration (emitted at ``ind``, the body's level)
+        when used twice or more. With ``invariant`` True: paths without ``v`` whose indexes are
+        variables the body never writes (``Lists[ListIndex]``, ``Lists[ListIndex].Slot``), bound
+        once before the loop (``ind`` the loop's level). Every index on the path must be provably
+        in range (``ctx.ranges``), the value a struct, array or FB instance (an object: its
+        fields may change, it stays the same object), and the body must not write the path, a
+        prefix of it or one of its siblings (no assignment, output or VAR_IN_OUT argument at that
+        depth or above on the same root, nor on another VAR_IN_OUT root that could alias it)."""
         ctx = self.ctx
-        r = ctx.ranges.get(v)
-        if r is None:
+        if not invariant and v not in ctx.ranges:
             return []
-        found: dict[int, tuple[VarInfo, int]] = {}
+        writes = _write_depths(body)
+        found: dict[Any, tuple[int, A.Expr]] = {}
+        counts: dict[Any, int] = {}
         for e in _walk_exprs(body):
-            if not (isinstance(e, A.Index) and len(e.indices) == 1 and isinstance(e.base, A.Name)):
+            if not isinstance(e, (A.Index, A.Member)) or not _is_aggregate(e.ty):
                 continue
-            ix = e.indices[0]
-            if not (isinstance(ix, A.Name) and ix.sym is v):
+            info = _path_info(e)
+            if info is None:
                 continue
-            base = e.base.sym
-            at = e.base.ty
-            if not isinstance(base, VarInfo) or base.owner is None or base.global_ref is not None:
+            key, root, depth, index_vars = info
+            if root.owner is None or root.global_ref is not None:
                 continue
-            if not isinstance(at, T.ArrayType) or len(at.dims) != 1:
+            if (v in index_vars) == invariant:
                 continue
-            if not isinstance(at.element, (T.StructType, T.FBType)):
+            if not all(self._index_in_range(node) for node in _path_indexes(e)):
                 continue
-            lo, hi = at.dims[0]
-            if not (lo <= r[0] and r[1] <= hi):
+            if invariant and any(_assigns_var(body, w) for w in index_vars):
                 continue
-            found[id(base)] = (base, lo)
+            if _written_at_or_above(writes, root, depth):
+                continue
+            counts[key] = counts.get(key, 0) + 1
+            found[key] = (depth, e)
         keys = []
-        for base, lo in found.values():
-            if _replaces(body, base):
+        for key, (_depth, e) in sorted(found.items(), key=lambda kv: kv[1][0]):
+            if key in ctx.elem_cache or (not invariant and counts[key] < 2):
                 continue
+            code = self.expr(e)  # through the shorter paths already bound
             name = ctx.new_tmp("_el")
-            arr = self.var_ref(base)
-            idx = self.var_ref(v)
-            off = f" - {lo}" if lo > 0 else (f" + {-lo}" if lo < 0 else "")
-            self.out(ind, f"{name} = {arr}[{idx}{off}]")
-            key = (id(base), id(v))
+            self.out(ind, f"{name} = {code}")
             ctx.elem_cache[key] = name
             keys.append(key)
         return keys
+
+    def _index_in_range(self, e: A.Index) -> bool:
+        at = e.base.ty
+        if not isinstance(at, T.ArrayType) or len(at.dims) != 1 or len(e.indices) != 1:
+            return False
+        r = self._range_of(e.indices[0])
+        lo, hi = at.dims[0]
+        return r is not None and lo <= r[0] and r[1] <= hi
 
     # -------------------------------------------------------------- assignment
     def coerced(self, e: A.Expr, t: T.Type) -> str:
@@ -990,10 +1097,10 @@ class Compiler:
         return None
 
     def index_code(self, e: A.Index) -> str:
-        if self.ctx is not None and self.ctx.elem_cache and isinstance(e.base, A.Name):
-            ix = e.indices[0]
-            if len(e.indices) == 1 and isinstance(ix, A.Name):
-                hit = self.ctx.elem_cache.get((id(e.base.sym), id(ix.sym)))
+        if self.ctx is not None and self.ctx.elem_cache:
+            info = _path_info(e)
+            if info is not None:
+                hit = self.ctx.elem_cache.get(info[0])
                 if hit is not None:
                     return hit
         base = self.expr(e.base)
@@ -1099,6 +1206,10 @@ class Compiler:
         if isinstance(e, A.Member):
             if isinstance(e.sym, EnumValue):
                 return str(e.sym.value)
+            if self.ctx is not None and self.ctx.elem_cache:
+                info = _path_info(e)
+                if info is not None and info[0] in self.ctx.elem_cache:
+                    return self.ctx.elem_cache[info[0]]
             return f"{self.expr(e.base)}.{self._member_attr(e)}"
         if isinstance(e, A.Index):
             return self.index_code(e)
@@ -1600,6 +1711,106 @@ def _replaces(stmts: list[A.Stmt], base: VarInfo) -> bool:
                     isinstance(a.value, A.Name) and a.value.sym is base
                 ):
                     return True
+    return False
+
+
+def _path_info(e: A.Expr) -> tuple[Any, VarInfo, int, set[VarInfo]] | None:
+    """(key, root variable, depth, index variables) of a chain like ``Lists[b].Slot[i]`` made
+    of members and one-dimensional indexes by plain variables; None for anything else."""
+    steps: list[tuple[str, Any]] = []
+    index_vars: set[VarInfo] = set()
+    while True:
+        if isinstance(e, A.Member) and not isinstance(e.sym, EnumValue):
+            steps.append(("M", e.name.upper()))
+            e = e.base
+        elif (
+            isinstance(e, A.Index)
+            and len(e.indices) == 1
+            and isinstance(e.indices[0], A.Name)
+            and isinstance(e.indices[0].sym, VarInfo)
+        ):
+            steps.append(("I", id(e.indices[0].sym)))
+            index_vars.add(e.indices[0].sym)
+            e = e.base
+        elif isinstance(e, A.Name) and isinstance(e.sym, VarInfo):
+            return (id(e.sym), tuple(reversed(steps))), e.sym, len(steps), index_vars
+        else:
+            return None
+
+
+def _path_indexes(e: A.Expr) -> list[A.Index]:
+    out = []
+    while isinstance(e, (A.Member, A.Index)):
+        if isinstance(e, A.Index):
+            out.append(e)
+        e = e.base
+    return out
+
+
+def _target_root(e: Any) -> tuple[VarInfo, int] | None:
+    """Root variable and depth of anything written (name, member, index, bit)."""
+    depth = 0
+    while isinstance(e, (A.Member, A.Index, A.BitAccess)):
+        if not isinstance(e, A.BitAccess):
+            depth += 1
+        e = e.base
+    if isinstance(e, A.Name) and isinstance(e.sym, VarInfo):
+        return e.sym, depth
+    return None
+
+
+def _write_depths(body: list[A.Stmt]) -> list[tuple[VarInfo, int]]:
+    """(root, depth) of every place the statements may write: assignment targets, FOR
+    variables, call outputs and arguments bound to VAR_IN_OUT (unknown bindings: every
+    argument that is a variable or part of one)."""
+    out: list[tuple[VarInfo, int]] = []
+
+    def add(e: Any) -> None:
+        r = _target_root(e)
+        if r is not None:
+            out.append(r)
+
+    def call_args(node: Any) -> None:
+        inout = _inout_args(node)
+        bound = getattr(node, "bound", None)
+        fb_inout = {id(a) for p, a in bound if p.kind == "VAR_IN_OUT"} if bound else set()
+        for a in getattr(node, "args", []):
+            if a.is_output or id(a) in inout or id(a) in fb_inout:
+                add(a.value)
+
+    stack: list[Any] = list(body)
+    while stack:
+        n = stack.pop()
+        if isinstance(n, (list, tuple)):
+            stack.extend(n)
+        elif isinstance(n, A.Assign):
+            add(n.target)
+        elif isinstance(n, A.CallStmt):
+            call_args(n.sym if isinstance(n.sym, A.Call) else n)
+            call_args(n)
+        elif isinstance(n, A.If):
+            stack.extend(b for _, b in n.branches)
+            stack.append(n.else_body or [])
+        elif isinstance(n, A.Case):
+            stack.extend(b for _, b in n.elements)
+            stack.append(n.else_body or [])
+        elif isinstance(n, A.For):
+            add(n.var)
+            stack.append(n.body)
+        elif isinstance(n, (A.While, A.Repeat)):
+            stack.append(n.body)
+    for e in _walk_exprs(list(body)):
+        if isinstance(e, A.Call):
+            call_args(e)
+    return out
+
+
+def _written_at_or_above(writes: list[tuple[VarInfo, int]], root: VarInfo, depth: int) -> bool:
+    for w, d in writes:
+        if d > depth:
+            continue
+        if w is root or (w.kind == "VAR_IN_OUT" and root.kind == "VAR_IN_OUT"):
+            return True
     return False
 
 
