@@ -85,7 +85,9 @@ def _round(plc: AppPlc, ids: _Ids, front: list[int], kind: str) -> tuple[float, 
             front.append(tid)
         expect = [CANCELLED] * 6 + [ACCEPTED] * 6
     else:
-        records = [add(FRONT, ids.take(), now + AHEAD_US // 2 + k * 7_000, k % 9, 30) for k in range(12)]
+        records = [
+            add(FRONT, ids.take(), now + AHEAD_US // 2 + k * 7_000, k % 9, 30) for k in range(12)
+        ]
         expect = [FULL] * 12
     plc.send(records)
     t0, c0 = time.perf_counter_ns(), time.thread_time_ns()

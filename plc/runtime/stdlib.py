@@ -903,7 +903,11 @@ def _bits_of(t: T.Type) -> int:
 
 
 def _simple_code(c: str) -> bool:
-    return c.replace("_", "a").replace(".", "a").isalnum() or c.lstrip("-").isdigit()
+    """A name, a member or a literal (\x00n\x00 is the compiler's placeholder of a variable)."""
+    return (
+        c.replace("_", "a").replace(".", "a").replace("\x00", "a").isalnum()
+        or c.lstrip("-").isdigit()
+    )
 
 
 _SHIFT_TMP = itertools.count(1)  # unique names for the inline SHL's shift count
@@ -921,6 +925,15 @@ def _emit_shift(helper: str) -> Callable[[list[str], list[T.Type], T.Type], str]
                 n = f"_sn{next(_SHIFT_TMP)}"
                 return f"((({a[0]}) << {n}) & {m} if 0 <= ({n} := {a[1]}) < {bits} else 0)"
             return f"((({a[0]}) << {a[1]}) & {m} if 0 <= {a[1]} < {bits} else 0)"
+        if helper == "_shr" and _simple_code(a[1]) and isinstance(b, T.ElemType) and not b.signed:
+            # inline SHR of an unsigned value: (IN masked) >> N; N outside 0..bits-1 gives 0
+            m = (1 << bits) - 1
+            if a[1].isdigit():
+                return f"((({a[0]}) & {m}) >> {a[1]})" if int(a[1]) < bits else "0"
+            if "." in a[1]:
+                n = f"_sn{next(_SHIFT_TMP)}"
+                return f"((({a[0]}) & {m}) >> {n} if 0 <= ({n} := {a[1]}) < {bits} else 0)"
+            return f"((({a[0]}) & {m}) >> {a[1]} if 0 <= {a[1]} < {bits} else 0)"
         code = f"{helper}({a[0]}, {a[1]}, {bits})"
         b = T.base_of(rt)
         if isinstance(b, T.ElemType) and b.signed:

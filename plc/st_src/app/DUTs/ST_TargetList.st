@@ -6,6 +6,7 @@ TYPE
         Slot : ARRAY[0..63] OF ST_Target;   (* ListCapacity slots *)
         Recent : ARRAY[0..127] OF UDINT;    (* RecentIdCount ids that fired, were missed or cancelled *)
         RecentNext : INT := 0;              (* next ring position to overwrite *)
+        RecentMaxId : UDINT := 0;           (* largest id ever put into Recent: a larger id cannot be there, so the ring is not searched for it (the gateway's ids grow) *)
         PendingCount : INT := 0;            (* slots in TS_PENDING *)
         NextFireUs : LINT := 9223372036854775807; (* smallest FireUs of a pending slot, LINT max when empty *)
         Accepted : DINT := 0;               (* counters, see ListCounters *)

@@ -39,6 +39,9 @@ VAR
     OccUs : LINT;
     Busy : BOOL;
     Removed : BOOL;
+    Conflict : BOOL;        (* ADD: F_ListScanAdd's lane conflict *)
+    FreeSlot : INT;         (* ADD: F_ListScanAdd's free slot *)
+    OldFireUs : LINT;       (* UPDATE: the fire time it replaces *)
 END_VAR
 IF IsSpray THEN
     Duration := DurationMs;
@@ -52,12 +55,26 @@ IF Op = MBX_BAD OR Id = 0 THEN
     RETURN;
 END_IF;
 
-SlotIndex := F_ListFindId(Lists := Lists, ListIndex := ListIndex, Id := Id, Capacity := Capacity);
+OccUs := F_OccupancyUs(IsSpray := IsSpray, DurationMs := Duration, CylExtendUs := CylExtendUs,
+    CylRetractUs := CylRetractUs, NozzleMinOffUs := NozzleMinOffUs);
+IF Op = MBX_ADD THEN
+    (* one pass: the id, the lane's conflicts and a free slot (F_ListFindId, F_ListConflict and
+       F_ListFindFree in one); the checks below use them in the same order as for UPDATE *)
+    SlotIndex := F_ListScanAdd(Lists := Lists, ListIndex := ListIndex, Id := Id, Capacity := Capacity,
+        Lane := Lane, FireUs := FireUs, OccupancyUs := OccUs, IsSpray := IsSpray,
+        CylExtendUs := CylExtendUs, CylRetractUs := CylRetractUs, NozzleMinOffUs := NozzleMinOffUs,
+        Conflict => Conflict, FreeSlot => FreeSlot);
+ELSE
+    SlotIndex := F_ListFindId(Lists := Lists, ListIndex := ListIndex, Id := Id, Capacity := Capacity);
+END_IF;
 
 IF Op = MBX_CANCEL THEN
     IF SlotIndex >= 0 THEN
         Removed := F_ListRemove(Lists := Lists, ListIndex := ListIndex, SlotIndex := SlotIndex, RingSize := RingSize);
-        Lists[ListIndex].NextFireUs := F_ListNextFire(Lists := Lists, ListIndex := ListIndex, Capacity := Capacity);
+        IF Lists[ListIndex].Slot[SlotIndex].FireUs <= Lists[ListIndex].NextFireUs THEN
+            (* it was the next due: the list's next fire time is searched again (else unchanged) *)
+            Lists[ListIndex].NextFireUs := F_ListNextFire(Lists := Lists, ListIndex := ListIndex, Capacity := Capacity);
+        END_IF;
         F_ApplyRecord := TR_CANCELLED;
     ELSIF F_RecentContains(Lists := Lists, ListIndex := ListIndex, Id := Id, RingSize := RingSize) THEN
         F_ApplyRecord := TR_DUPLICATE;
@@ -108,10 +125,10 @@ IF TriggerUs > NowUs + MaxAheadUs THEN
     RETURN;
 END_IF;
 
-OccUs := F_OccupancyUs(IsSpray := IsSpray, DurationMs := Duration, CylExtendUs := CylExtendUs,
-    CylRetractUs := CylRetractUs, NozzleMinOffUs := NozzleMinOffUs);
 Busy := Banks[ListIndex].Act[Lane].Phase <> ACT_READY AND TriggerUs < Banks[ListIndex].Act[Lane].BusyUntilUs;
-IF NOT Busy THEN
+IF NOT Busy AND Op = MBX_ADD THEN
+    Busy := Conflict;
+ELSIF NOT Busy THEN
     Busy := F_ListConflict(Lists := Lists, ListIndex := ListIndex, Capacity := Capacity, Lane := Lane, FireUs := FireUs,
         OccupancyUs := OccUs, IsSpray := IsSpray, CylExtendUs := CylExtendUs,
         CylRetractUs := CylRetractUs, NozzleMinOffUs := NozzleMinOffUs, ExcludeSlot := SlotIndex);
@@ -122,15 +139,21 @@ IF Busy THEN
 END_IF;
 
 IF Op = MBX_UPDATE THEN
+    OldFireUs := Lists[ListIndex].Slot[SlotIndex].FireUs;
     Lists[ListIndex].Slot[SlotIndex].FireUs := FireUs;
     Lists[ListIndex].Slot[SlotIndex].Lane := Lane;
     Lists[ListIndex].Slot[SlotIndex].DurationMs := Duration;
-    Lists[ListIndex].NextFireUs := F_ListNextFire(Lists := Lists, ListIndex := ListIndex, Capacity := Capacity);
+    IF FireUs <= Lists[ListIndex].NextFireUs THEN
+        Lists[ListIndex].NextFireUs := FireUs;      (* the new next due *)
+    ELSIF OldFireUs <= Lists[ListIndex].NextFireUs THEN
+        (* it was the next due and moved later: search again (else unchanged) *)
+        Lists[ListIndex].NextFireUs := F_ListNextFire(Lists := Lists, ListIndex := ListIndex, Capacity := Capacity);
+    END_IF;
     F_ApplyRecord := TR_UPDATED;
     RETURN;
 END_IF;
 
-SlotIndex := F_ListFindFree(Lists := Lists, ListIndex := ListIndex, Capacity := Capacity);
+SlotIndex := FreeSlot;
 IF SlotIndex < 0 THEN
     F_ApplyRecord := TR_FULL;
     RETURN;

@@ -40,8 +40,10 @@ VAR
     Started : BOOL;
     Removed : BOOL;
     Count : UDINT;
+    Best : LINT;            (* smallest FireUs still pending *)
 END_VAR
 Fired := 0;
+Best := 9223372036854775807;
 IF Lists[ListIndex].PendingCount > 0 AND NowUs >= Lists[ListIndex].NextFireUs - LeadUs THEN
     FOR i := 0 TO Capacity - 1 DO
         IF Lists[ListIndex].Slot[i].State = TS_PENDING THEN
@@ -82,8 +84,12 @@ IF Lists[ListIndex].PendingCount > 0 AND NowUs >= Lists[ListIndex].NextFireUs - 
                 END_IF;
             END_IF;
         END_IF;
+        (* the next due of what stays pending, in the same pass (= F_ListNextFire afterwards) *)
+        IF Lists[ListIndex].Slot[i].State = TS_PENDING AND Lists[ListIndex].Slot[i].FireUs < Best THEN
+            Best := Lists[ListIndex].Slot[i].FireUs;
+        END_IF;
     END_FOR;
-    Lists[ListIndex].NextFireUs := F_ListNextFire(Lists := Lists, ListIndex := ListIndex, Capacity := Capacity);
+    Lists[ListIndex].NextFireUs := Best;
 END_IF;
 F_ListFire := Fired;
 END_FUNCTION

@@ -13,6 +13,9 @@ END_VAR
 F_ListRemove := FALSE;
 IF Lists[ListIndex].Slot[SlotIndex].State = TS_PENDING THEN
     Lists[ListIndex].Recent[Lists[ListIndex].RecentNext] := Lists[ListIndex].Slot[SlotIndex].Id;
+    IF Lists[ListIndex].Slot[SlotIndex].Id > Lists[ListIndex].RecentMaxId THEN
+        Lists[ListIndex].RecentMaxId := Lists[ListIndex].Slot[SlotIndex].Id;
+    END_IF;
     Lists[ListIndex].RecentNext := Lists[ListIndex].RecentNext + 1;
     IF Lists[ListIndex].RecentNext >= RingSize THEN
         Lists[ListIndex].RecentNext := 0;

@@ -1,5 +1,6 @@
 (* F_RecentContains: TRUE when the id is in the list's ring of recent ids (fired, missed or
-   cancelled), so that a retry never gives a second shot. O(RingSize). *)
+   cancelled), so that a retry never gives a second shot. O(RingSize); O(1) for an id larger
+   than every id the ring ever took (RecentMaxId): a new target of the gateway, whose ids grow. *)
 FUNCTION F_RecentContains : BOOL
 VAR_IN_OUT
     Lists : T_Lists;
@@ -13,6 +14,9 @@ VAR
     i : INT;
 END_VAR
 F_RecentContains := FALSE;
+IF Id > Lists[ListIndex].RecentMaxId THEN
+    RETURN;
+END_IF;
 FOR i := 0 TO RingSize - 1 DO
     IF Lists[ListIndex].Recent[i] = Id THEN
         F_RecentContains := TRUE;
