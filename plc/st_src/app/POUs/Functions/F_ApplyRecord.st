@@ -58,8 +58,8 @@ END_IF;
 OccUs := F_OccupancyUs(IsSpray := IsSpray, DurationMs := Duration, CylExtendUs := CylExtendUs,
     CylRetractUs := CylRetractUs, NozzleMinOffUs := NozzleMinOffUs);
 IF Op = MBX_ADD THEN
-    (* one pass: the id, the lane's conflicts and a free slot (F_ListFindId, F_ListConflict and
-       F_ListFindFree in one); the checks below use them in the same order as for UPDATE *)
+    (* one pass: the id, the lane's conflicts and a free slot; the checks below use them in the
+       same order as before (id, recent ids, validity, mode, time, busy, full) *)
     SlotIndex := F_ListScanAdd(Lists := Lists, ListIndex := ListIndex, Id := Id, Capacity := Capacity,
         Lane := Lane, FireUs := FireUs, OccupancyUs := OccUs, IsSpray := IsSpray,
         CylExtendUs := CylExtendUs, CylRetractUs := CylRetractUs, NozzleMinOffUs := NozzleMinOffUs,

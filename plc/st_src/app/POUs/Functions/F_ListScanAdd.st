@@ -1,9 +1,9 @@
-(* F_ListScanAdd: the one pass over a list that an ADD needs: the slot of a pending target with
-   this Id (returned, -1 when none: then the pass stops there, the rest is not needed), whether a
-   shot on Lane at FireUs (occupying OccupancyUs) would overlap the busy window of another
-   pending target of the lane (Conflict, as F_ListConflict), and the first free slot (FreeSlot,
-   as F_ListFindFree: -1 when the list is full). Equal to F_ListFindId, F_ListConflict and
-   F_ListFindFree called one after the other, in one pass instead of three. O(capacity). *)
+(* F_ListScanAdd: the one pass over a list that an ADD needs. Returns the slot of a pending
+   target with this Id, -1 when there is none (the pass stops at that slot: the ADD is decided by
+   it, Conflict and FreeSlot are then not complete). Else it gives whether a shot on Lane at
+   FireUs (occupying OccupancyUs) would overlap the busy window of another pending target of the
+   lane (Conflict, as F_ListConflict) and the first free slot (FreeSlot, -1 when the list is
+   full). One pass instead of three (id, conflicts, free slot). O(capacity). *)
 FUNCTION F_ListScanAdd : INT
 VAR_IN_OUT
     Lists : T_Lists;
