@@ -174,7 +174,7 @@ def main() -> list[dict]:
             "value": round(batch_us, 1),
             "unit": "us",
             "command": COMMAND,
-            "note": f"median of {BATCHES} (max {batch_max_us:.0f} us); 6 CANCEL + 6 ADD, ring of 128 ids searched per ADD",
+            "note": f"median of {BATCHES} (max {batch_max_us:.0f} us); 6 CANCEL + 6 ADD of new (growing) ids",
         },
         {
             "name": "scan firing 9 targets at once",

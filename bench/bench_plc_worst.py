@@ -9,9 +9,12 @@ Set-up (plc/st_src/app + platform/softplc on the virtual clock, AUTO, the GC qui
 targets due in one scan (lanes 0..8, the other 55 far ahead) and writes into that scan's mailbox
 a batch of 12 records on the full front list:
 
-- ``cancel+add``: 6 CANCEL then 6 ADD (the list stays full; every ADD searches the list, the ring
-  of 128 recent ids and the lane's conflicts, every CANCEL recomputes the next due time);
-- ``add to full``: 12 ADD that each search everything and end FULL.
+- ``cancel+add``: 6 CANCEL of the next due targets then 6 ADD (the list stays full; every ADD
+  passes over the whole list, every CANCEL searches the next due time again);
+- ``add to full``: 12 ADD that each pass over the whole list and end FULL.
+
+The ids grow, as the gateway's do, so the ring of recent ids is not searched (RecentMaxId); a
+retry of an old id would add one pass over the ring (128) per record.
 
 Timed around ``rt.scan(1)`` (process-image latch, the programs, publish): the wall time and the
 thread's CPU time (``time.thread_time_ns``), which leaves out the time the shared machine gave to
