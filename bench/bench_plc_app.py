@@ -11,6 +11,9 @@ the wall clock around ``rt.scan`` (process-image latch and publish included):
   every ADD searches the recent-id ring and the list, every CANCEL recomputes the next due time),
 - the scan with the lists empty, for the ratio,
 - the scan in which 9 targets of one list are due at once (one pass over that list).
+
+The worst case of both in one scan (a batch of 12 on full lists while 9 fire), as wall and CPU
+time with worst, p99 and median: ``python -m bench plc_worst`` (bench_plc_worst.py).
 """
 
 from __future__ import annotations
