@@ -996,6 +996,84 @@ class Compiler:
             return
         self.store(target, c, ind, pos)
 
+    def _inline_form(self, pou: PouInfo) -> tuple[Any, ...] | None:
+        """("expr", E) or ("if", C, E1, E2) when FUNCTION ``pou`` is one assignment of its result
+        (``F := E;``) or an IF/ELSE assigning it in each branch, over VAR_INPUTs only: no other
+        variable, no outputs, no VAR_IN_OUT, no call of a user POU or a native, elementary result;
+        None otherwise. Cached per POU."""
+        cache = self.__dict__.setdefault("_inline_cache", {})
+        if id(pou) in cache:
+            return cache[id(pou)]
+        form = None
+        ast = pou.ast
+        rv = pou.vars.get(pou.key)
+        simple_vars = all(v is rv or v.kind == "VAR_INPUT" for v in pou.vars.values())
+        if (
+            pou.kind == "FUNCTION"
+            and ast is not None
+            and rv is not None
+            and simple_vars
+            and pou.return_type is not None
+            and T.is_elementary(pou.return_type)
+        ):
+
+            def assigns_result(stmts: list[A.Stmt]) -> A.Expr | None:
+                if len(stmts) == 1 and isinstance(stmts[0], A.Assign):
+                    tg = stmts[0].target
+                    if isinstance(tg, A.Name) and tg.sym is rv:
+                        return stmts[0].value
+                return None
+
+            body = ast.body
+            if (e1 := assigns_result(body)) is not None:
+                form = ("expr", e1)
+            elif (
+                len(body) == 1
+                and isinstance(body[0], A.If)
+                and len(body[0].branches) == 1
+                and body[0].else_body is not None
+            ):
+                c, b1 = body[0].branches[0]
+                e1, e2 = assigns_result(b1), assigns_result(body[0].else_body)
+                if e1 is not None and e2 is not None:
+                    form = ("if", c, e1, e2)
+            if form is not None and not all(_cannot_fault(x) for x in _walk_exprs(list(form[1:]))):
+                form = None  # a fault keeps its place: the function's own line
+        cache[id(pou)] = form
+        return form
+
+    def _inline_call(self, pou: PouInfo, form: tuple[Any, ...], args: list[str]) -> str | None:
+        """The call as an expression: the arguments bound to temporaries in order (simple ones
+        used as they are), then the function's expression over them. None when the expression
+        could fault (division, range checks) or needs statements before it."""
+        caller, pre = self.ctx, self.pre
+        cctx = _Ctx(pou)
+        cctx.tmp = caller.tmp
+        self.ctx, self.pre = cctx, []
+        try:
+            rt = pou.return_type
+            if form[0] == "expr":
+                body = self.coerced(form[1], rt)
+            else:
+                body = f"({self.coerced(form[2], rt)} if {self.cond(form[1])} else {self.coerced(form[3], rt)})"
+            needs_pre = bool(self.pre)
+        finally:
+            caller.tmp = cctx.tmp
+            self.ctx, self.pre = caller, pre
+        if needs_pre or any(s in body for s in ("_oob", "_chk", "Fault")):
+            return None
+        binds = []
+        for v, code in zip(pou.inputs, args, strict=True):
+            if _simple(code):
+                sub = code
+            else:
+                sub = caller.new_tmp("_a")
+                binds.append(f"({sub} := {code})")
+            body = re.sub(rf"\bx_{re.escape(v.name)}\b", lambda _m, s=sub: s, body)
+        if not binds:
+            return f"({body})"
+        return f"({', '.join(binds)}, {body})[-1]"
+
     def user_call(self, e: A.Call) -> str:
         pou: PouInfo = e.sym
         bound = {p.key: a for p, a in e.bound}
@@ -1010,6 +1088,12 @@ class Compiler:
                 args.append(self.expr(a.value))
             else:
                 args.append(self.coerced(a.value, p.type))
+        if not rets:
+            form = self._inline_form(pou)
+            if form is not None:
+                inline = self._inline_call(pou, form, args)
+                if inline is not None:
+                    return inline
         call = f"{self.pou_class(pou)}({', '.join(args)})"
         if not rets:
             return call
@@ -1712,6 +1796,44 @@ def _replaces(stmts: list[A.Stmt], base: VarInfo) -> bool:
                 ):
                     return True
     return False
+
+
+_NO_FAULT_STD = {
+    "SHL",
+    "SHR",
+    "ROL",
+    "ROR",
+    "AND",
+    "OR",
+    "XOR",
+    "NOT",
+    "MIN",
+    "MAX",
+    "LIMIT",
+    "SEL",
+}
+_CONVERSION = re.compile(r"^[A-Z]+_TO_[A-Z]+$")
+
+
+def _cannot_fault(x: A.Expr) -> bool:
+    """True for an expression node that evaluates without a run-time error: integer, bit and
+    BOOL operands, no division or MOD, no index, only shifts, bit logic, MIN/MAX/LIMIT/SEL and
+    integer conversions (no BCD, no REAL, TIME or STRING)."""
+    if isinstance(x, A.Literal):
+        return True
+    t = T.base_of(x.ty) if x.ty is not None else None
+    if t is None or getattr(t, "kind", None) not in ("int", "bit", "bool", "enum"):
+        return False
+    if isinstance(x, (A.Index, A.Member, A.BitAccess)):
+        return False
+    if isinstance(x, A.BinOp):
+        return x.op not in ("/", "MOD", "**")
+    if isinstance(x, A.Call):
+        name = x.name.upper()
+        if isinstance(x.sym, (PouInfo, NativeSym)):
+            return False
+        return name in _NO_FAULT_STD or (_CONVERSION.match(name) is not None and "BCD" not in name)
+    return isinstance(x, (A.Name, A.UnOp))
 
 
 def _path_info(e: A.Expr) -> tuple[Any, VarInfo, int, set[VarInfo]] | None:
