@@ -29,8 +29,9 @@ import statistics
 import sys
 import time
 
-from plc.runtime.engine import quiet_gc
 from plc.tests.appdriver import FRONT, REAR, SPRAY, AppPlc, add, cancel, load_app
+
+from plc.runtime.engine import quiet_gc
 
 logger = logging.getLogger(__name__)
 

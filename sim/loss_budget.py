@@ -631,11 +631,14 @@ class _Context:
         # stems (field frame), for the weeds too near a crop to be treated at all
         self.specs = {s.plant_id: (s.x_mm, s.y_mm) for s in passed}
         self.crop_stems = [(s.x_mm, s.y_mm) for s in passed if s.cls == "crop"]
-        bolt_mm = min(
-            self.cfg.tools.front_stamp.bolt_diameter_mm,
-            self.cfg.tools.rear_stamp.bolt_diameter_mm,
-            self.cfg.tools.spray.spot_diameter_mm,
-        ) / 2.0
+        bolt_mm = (
+            min(
+                self.cfg.tools.front_stamp.bolt_diameter_mm,
+                self.cfg.tools.rear_stamp.bolt_diameter_mm,
+                self.cfg.tools.spray.spot_diameter_mm,
+            )
+            / 2.0
+        )
         self.untreatable_mm = crop_heart_radius_mm(self.cfg) + bolt_mm
         self.visible: dict[int, tuple[int, float]] = {}  # plant -> (frames, best visibility)
         for truth in trace.truth.values():

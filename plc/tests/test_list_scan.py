@@ -8,8 +8,8 @@ import random
 
 import pytest
 
-from plc.sources import APP_DIR
 from plc.runtime import load
+from plc.sources import APP_DIR
 
 QUERIES = 24
 

@@ -276,12 +276,14 @@ def test_the_crop_margin_grows_with_the_travel_left(cfg) -> None:
     from the tools is held back by the wider margin, and planned once the weed is near."""
     ctl = ControlSection(crop_margin_mm=4.0, crop_margin_per_m_mm=50.0)
     pc = PredictiveController(cfg, control=ctl)
+
     # front lane 4 on the weed; a crop 24 mm to its side: the bolt's edge is ~19 mm from the
     # crop's centre, above the 10 + 4 mm at the tool, below 10 + 4 + 30 mm at 600 mm of travel
     def at(t_ms: float) -> WeedState:
         return small(1, round(t_ms * MS), -400.0 - 0.2 * t_ms, y=0.0)
 
     crop_dy = 24.0
+
     def crops(t_ms: float) -> list[CropZone]:
         return [CropZone(x_mm=-400.0 - 0.2 * t_ms, y_mm=crop_dy)]
 
