@@ -23,6 +23,9 @@ from vision.predictive_control import (
 )
 from vision.tracker.config import ControlSection
 
+#: The crop rule with a flat margin of 10 mm (the unit file's grows with the travel left).
+FLAT_10 = ControlSection(crop_margin_mm=10.0, crop_margin_per_m_mm=0.0)
+
 MS = 1_000_000
 S = 1_000_000_000
 STAMPS = (TargetList.FRONT_STAMP, TargetList.REAR_STAMP)
@@ -247,7 +250,7 @@ def test_a_lane_just_cancelled_is_not_taken_again_in_the_same_step(cfg) -> None:
 def test_a_crop_blocking_the_only_reaching_lane_is_the_reason(cfg) -> None:
     """A weed whose reaching lane would put the bolt near a crop, with only an out-of-reach lane
     free, is withheld to protect the crop (it was counted as "no tool free")."""
-    pc = PredictiveController(cfg)  # keep-out 10 + 10 mm
+    pc = PredictiveController(cfg, control=FLAT_10)  # keep-out 10 + 10 mm
     # front lane 4 (y = 0.02) on the weed; the rear lanes 22.2 mm off (out of reach); a crop
     # 18 mm ahead: the front bolt would come ~12 mm from its centre, a rear one ~23 mm
     crop = CropZone(x_mm=-382.0, y_mm=0.0)
@@ -260,7 +263,7 @@ def test_a_crop_blocking_the_only_reaching_lane_is_the_reason(cfg) -> None:
 def test_a_long_spray_that_would_reach_a_crop_is_shortened(cfg) -> None:
     """A long weed's streak (its length at 0.2 m/s) would reach a crop 45 mm ahead of its
     centre; the default 30 ms spray on its centre does not: sprayed short, not stamped."""
-    pc = PredictiveController(cfg)
+    pc = PredictiveController(cfg, control=FLAT_10)
     w = large(1, 0, -500.0, length=100.0, y=0.0)
     crop = CropZone(x_mm=-455.0, y_mm=0.0)
     [m] = pc.plan(w, Velocity(0.2), now_ns=0, crops=[crop])
@@ -294,6 +297,8 @@ def test_the_crop_margin_grows_with_the_travel_left(cfg) -> None:
     assert (m.action, m.list, m.lane) == (Action.ADD, TargetList.FRONT_STAMP, 4)
     # without the growth term the same shot is planned at once; the margin at the tool alone
     # decides there
-    flat = PredictiveController(cfg, control=ControlSection(crop_margin_mm=4.0))
+    flat = PredictiveController(
+        cfg, control=ControlSection(crop_margin_mm=4.0, crop_margin_per_m_mm=0.0)
+    )
     [m0] = flat.plan(at(0), Velocity(0.2), 0, crops(0))
     assert m0.action == Action.ADD

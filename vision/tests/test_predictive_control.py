@@ -26,6 +26,9 @@ from vision.predictive_control import (
     time_to_tool_ms,
 )
 from vision.tracker.config import ControlSection
+
+#: The crop rule with a flat margin of 10 mm (the unit file's grows with the travel left).
+FLAT_10 = ControlSection(crop_margin_mm=10.0, crop_margin_per_m_mm=0.0)
 from vision.tracker.motion import to_vehicle
 
 MS = 1_000_000
@@ -223,9 +226,10 @@ def test_standstill_withdraws_and_moving_again_replans(cfg) -> None:
 
 def test_crop_protection_is_about_the_crop_centre(cfg) -> None:
     """A shot is withheld when its footprint would come within crop_heart_radius_mm (10) +
-    crop_margin_mm (10) of a crop's centre; the crop's leaves (radius_mm) do not matter (the
-    leaf radius withheld weeds a median 70 mm from any crop centre)."""
-    pc = PredictiveController(cfg)
+    crop_margin_mm (10 here, flat: no growth with the travel left) of a crop's centre; the
+    crop's leaves (radius_mm) do not matter (the leaf radius withheld weeds a median 70 mm from
+    any crop centre)."""
+    pc = PredictiveController(cfg, control=FLAT_10)
     assert pc.crop_keepout_mm == 20.0
     # a small weed 30 mm beside a crop whose leaves (40 mm) cover it: the bolt (lane 4 at
     # y = 0.02, radius 5) stays 25 mm from the centre: stamped
@@ -267,14 +271,18 @@ def test_crop_protection_is_about_the_crop_centre(cfg) -> None:
 def test_crop_heart_radius_and_margin_come_from_the_unit_file(cfg) -> None:
     tc = cfg.tool_choice.model_copy(update={"crop_heart_radius_mm": 25.0})
     wide = cfg.model_copy(update={"tool_choice": tc})
-    pc = PredictiveController(wide, control=ControlSection(crop_margin_mm=2.0))
+    pc = PredictiveController(
+        wide, control=ControlSection(crop_margin_mm=2.0, crop_margin_per_m_mm=0.0)
+    )
     assert pc.crop_keepout_mm == 27.0
     # a weed midway between a front and a rear lane (11.1 mm from each), a crop centre 28 mm
     # ahead of it: either bolt (dragged 2 mm forward while down) would come 28.3 - 5 = 23.3 mm
-    # from the centre: planned with the default 10 + 10 mm, withheld with 25 + 2 mm
+    # from the centre: planned with 10 + 10 mm, withheld with 25 + 2 mm
     weed = small(1, 0, -400.0, y=-11.1)
     crop = CropZone(x_mm=-372.0, y_mm=-11.1)
-    [m] = PredictiveController(cfg).plan(weed, Velocity(0.2), now_ns=0, crops=[crop])
+    [m] = PredictiveController(cfg, control=FLAT_10).plan(
+        weed, Velocity(0.2), now_ns=0, crops=[crop]
+    )
     assert m.action == Action.ADD
     assert pc.plan(weed, Velocity(0.2), now_ns=0, crops=[crop]) == []
     assert pc.decision_of(1).kind == "withheld_crop"  # type: ignore[union-attr]

@@ -39,7 +39,7 @@ class ControlSection(_Strict):
         default=2.0, gt=0, description="re-publish (UPDATE) when the hit point moves this much"
     )
     freeze_before_fire_ms: float = Field(
-        default=40.0, ge=0, description="no UPDATE this close to the fire time"
+        default=20.0, ge=0, description="no UPDATE this close to the fire time"
     )
     min_lead_ms: float = Field(
         default=20.0, ge=0, description="a target whose fire time is nearer than this is late"
@@ -80,7 +80,7 @@ class ControlSection(_Strict):
         "decision no_tool instead of a shot beside the weed (the scorer's tolerance is 10 mm)",
     )
     crop_margin_mm: float = Field(
-        default=10.0,
+        default=4.0,
         ge=0,
         strict=True,
         description="uncertainty of a crop's centre at the tool: a shot whose footprint would "
@@ -88,7 +88,7 @@ class ControlSection(_Strict):
         "travel left) of a tracked crop's centre is withheld",
     )
     crop_margin_per_m_mm: float = Field(
-        default=0.0,
+        default=50.0,
         ge=0,
         strict=True,
         description="growth of the crop margin with the travel left to the tool (mm of margin "
