@@ -26,10 +26,10 @@ from vision.predictive_control import (
     time_to_tool_ms,
 )
 from vision.tracker.config import ControlSection
+from vision.tracker.motion import to_vehicle
 
 #: The crop rule with a flat margin of 10 mm (the unit file's grows with the travel left).
 FLAT_10 = ControlSection(crop_margin_mm=10.0, crop_margin_per_m_mm=0.0)
-from vision.tracker.motion import to_vehicle
 
 MS = 1_000_000
 S = 1_000_000_000
