@@ -1,5 +1,11 @@
 """Vision benchmark: time per stage at 1296x966, service frame rate, held-out detection quality.
 
+Every committed model is measured on the same frames: the default one (names without a prefix)
+and the others under their own prefix (``object-wise v1``, ``pixel-wise v2``, ``stems v3``).
+Per growth stage: weed and crop recall and precision (object-wise, the paper's Table 2 metric),
+the stem error (median and 90th percentile, mm on the ground, models that give stems), and the
+detector's frames/s on one core (onnxruntime on one thread, the whole frame).
+
     python -m bench vision          # through the runner
     python bench/bench_vision.py    # alone, prints the figures as JSON
 
@@ -9,6 +15,7 @@ before timing starts; only the detector and the service are timed.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -18,9 +25,10 @@ import time
 import numpy as np
 
 from unitconfig import load_unit_config
-from vision import DetectionService, Detector, load_model
-from vision.config import PIXELWISE_MODEL_PATH
-from vision.evaluation import ObjectScores, overlaps, truth_tables
+from vision import DetectionService, Detector
+from vision.config import DEFAULT_MODEL_PATH, MODELS_DIR
+from vision.evaluation import ObjectScores
+from vision.stems import load_any_model, score_frames
 from vision.training.dataset import scenario_frames
 from vision.training.train import HELD_OUT_FROM
 
@@ -33,6 +41,15 @@ FRAMES_PER_SEED = int(os.environ.get("BENCH_VISION_FRAMES", "5"))
 SERVICE_S = float(os.environ.get("BENCH_VISION_SERVICE_S", "6"))
 
 
+#: the committed models and the prefix of their figures when they are not the default
+MODELS = (
+    ("crop_weed_v1.onnx", "object-wise v1 "),
+    ("crop_weed_v2.onnx", "pixel-wise v2 "),
+    ("crop_weed_v3.onnx", "stems v3 "),
+)
+
+
+@functools.cache
 def _frames(stage: str, scale: float) -> list:
     unit = load_unit_config()
     base = HELD_OUT_FROM + 100 + 10 * STAGES.index(stage)  # other held-out seeds than the tests'
@@ -65,19 +82,17 @@ def _stage_times(det: Detector, frames: list, repeats: int = 3) -> dict[str, flo
     return {k: statistics.median(v) for k, v in t.items()}
 
 
-def _quality(det: Detector, frames: list, mm_per_px: float) -> tuple[float, ObjectScores]:
+def _quality(
+    det: Detector, frames: list, mm_per_px: float
+) -> tuple[float, ObjectScores, list[float]]:
     inter = union = 0
-    scores = ObjectScores()
     for f in frames:
         a = det.analyse(f.image, f.nir)
         truth = f.truth.label > 0
         inter += int(np.logical_and(a.mask > 0, truth).sum())
         union += int(np.logical_or(a.mask > 0, truth).sum())
-        cls, area, counted = truth_tables(f.truth.plants, mm_per_px, 20.0)
-        scores.add_frame(
-            a.predicted, overlaps(a.labels, a.components, f.truth.label), cls, area, counted
-        )
-    return inter / union, scores
+    scores, errors = score_frames(det, frames, mm_per_px, 20.0)
+    return inter / union, scores, errors
 
 
 def _service_rate(det: Detector, frames: list) -> dict[str, float]:
@@ -109,9 +124,10 @@ def _service_rate(det: Detector, frames: list) -> dict[str, float]:
 def main() -> list[dict]:
     logging.getLogger("sim").setLevel(logging.WARNING)
     results = _model_results(Detector(), "")
-    results += _model_results(
-        Detector(classifier=load_model(PIXELWISE_MODEL_PATH)), "pixel-wise v2 "
-    )
+    for name, prefix in MODELS:
+        path = MODELS_DIR / name
+        if path != DEFAULT_MODEL_PATH and path.is_file():
+            results += _model_results(Detector(classifier=load_any_model(path)), prefix)
     return results
 
 
@@ -126,6 +142,7 @@ def _model_results(det: Detector, prefix: str) -> list[dict]:
     out: list[dict] = []
     all_frames: list = []
     total = ObjectScores()
+    all_errors: list[float] = []
     for stage in STAGES:
         frames = _frames(stage, 1.0)
         all_frames += frames[:4]
@@ -159,8 +176,20 @@ def _model_results(det: Detector, prefix: str) -> list[dict]:
                     f"time; whole frame {times['frame'] / max(plain['frame'], 1e-6):.2f}x",
                 }
             )
-        iou, s = _quality(det, frames, mmpp)
+        out.append(
+            {
+                "name": f"detector frame rate {stage}",
+                "value": round(1e3 / times["frame"], 2),
+                "unit": "frames/s",
+                "command": COMMAND,
+                "note": "1296x966, one core (onnxruntime 1 thread), whole frame; aim >= 8",
+            }
+        )
+        iou, s, errors = _quality(det, frames, mmpp)
         total.merge(s)
+        all_errors += errors
+        if errors:
+            out += _stem_rows(stage, errors)
         out.append(
             {
                 "name": f"mask IoU {stage}",
@@ -211,6 +240,8 @@ def _model_results(det: Detector, prefix: str) -> list[dict]:
                 f"{total.plants['crop']} crops; {note}",
             }
         )
+    if all_errors:
+        out += _stem_rows("all stages", all_errors)
     svc = _service_rate(det, all_frames)
     out.append(
         {
@@ -234,6 +265,20 @@ def _model_results(det: Detector, prefix: str) -> list[dict]:
     for r in out:
         r["name"] = prefix + r["name"]
     return out
+
+
+def _stem_rows(where: str, errors: list[float]) -> list[dict]:
+    return [
+        {
+            "name": f"stem error {q} {where}",
+            "value": round(float(np.percentile(errors, p)), 2),
+            "unit": "mm",
+            "command": COMMAND,
+            "note": f"held-out, 1296x966, {len(errors)} plants (the detection covering most of "
+            "each plant, stem in view); aim median <= 2 mm",
+        }
+        for q, p in (("median", 50), ("p90", 90))
+    ]
 
 
 if __name__ == "__main__":

@@ -20,13 +20,14 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from vision.classifier import Classifier, PixelClassifier, load_model
+from vision.classifier import Classifier, PixelClassifier
 from vision.components import Component, find_components
 from vision.config import VisionConfig
 from vision.detection import Detection, FrameDetections
 from vision.mask import vegetation_mask
 from vision.patches import extract_patches
 from vision.pixelwise import model_input, weed_share
+from vision.stems import StemModel, decode, load_any_model
 
 logger = logging.getLogger(__name__)
 
@@ -63,6 +64,9 @@ class Analysis:
         The probability of that class, in ``[0, 1]``.
     timings_ms : dict[str, float]
         Time of each stage (``mask``, ``classify``, ``components``).
+    stems_px : list[tuple[float, float] | None] or None
+        Each plant's stem ``(x, y)`` in pixels (None where it lies outside the image); None
+        for models that give no stems (contract v1 and v2).
     """
 
     mask: np.ndarray
@@ -71,6 +75,7 @@ class Analysis:
     predicted: list[str]
     confidence: list[float]
     timings_ms: dict[str, float]
+    stems_px: list[tuple[float, float] | None] | None = None
 
 
 def _size_px(config: VisionConfig, mm_per_px: float) -> tuple[int, int, float]:
@@ -109,8 +114,8 @@ class Detector:
     ----------
     config : VisionConfig, optional
         Thresholds, morphology, sizes and model. Defaults to ``VisionConfig()``.
-    classifier : Classifier or PixelClassifier, optional
-        A loaded model of contract v1 or v2; defaults to the one ``config`` names (the
+    classifier : Classifier, PixelClassifier or StemModel, optional
+        A loaded model of contract v1, v2 or v3; defaults to the one ``config`` names (the
         committed model if none).
     mm_per_px : float, optional
         Ground sampling distance at ``width_px``. Defaults to camera 1 of the default unit.
@@ -126,7 +131,7 @@ class Detector:
         self,
         config: VisionConfig | None = None,
         *,
-        classifier: Classifier | PixelClassifier | None = None,
+        classifier: Classifier | PixelClassifier | StemModel | None = None,
         mm_per_px: float = DEFAULT_MM_PER_PX,
         width_px: int = DEFAULT_WIDTH_PX,
         base_dir: Path | None = None,
@@ -138,13 +143,15 @@ class Detector:
         self.config = config if config is not None else VisionConfig()
         if not isinstance(self.config, VisionConfig):
             raise ValueError(f"config must be a VisionConfig, got {type(config).__name__}")
-        self.classifier = classifier or load_model(
+        self.classifier = classifier or load_any_model(
             self.config.resolved_model_path(base_dir),
             self.config.resolved_metadata_path(base_dir),
             intra_op_threads=self.config.intra_op_threads,
         )
         self.mm_per_px_ref = mm_per_px
         self.width_px_ref = width_px
+        #: contract v3: a plant that grows from a stem of the weed stem map is a weed
+        self.weed_stems_decide = True
 
     @classmethod
     def from_unit_config(cls, unit_config: Any) -> Detector:
@@ -174,6 +181,11 @@ class Detector:
         """True when the model labels pixels (contract v2), False when it labels components."""
         return isinstance(self.classifier, PixelClassifier)
 
+    @property
+    def stemwise(self) -> bool:
+        """True when the model finds plants by their stems (contract v3)."""
+        return isinstance(self.classifier, StemModel)
+
     def classify(
         self,
         image_bgr: np.ndarray,
@@ -183,8 +195,8 @@ class Detector:
     ) -> np.ndarray:
         """Class probabilities ``[N, K]`` of the components (the model's class order); contract
         v1 models only (a v2 model labels pixels: :meth:`analyse`)."""
-        if self.pixelwise:
-            raise TypeError("classify() needs a contract v1 model; use analyse() for v2")
+        if self.pixelwise or self.stemwise:
+            raise TypeError("classify() needs a contract v1 model; use analyse() for v2 and v3")
         patch, geometry = extract_patches(
             image_bgr,
             nir,
@@ -198,6 +210,8 @@ class Detector:
 
     def analyse(self, image_bgr: np.ndarray, nir: np.ndarray | None) -> Analysis:
         """Mask, plant components, their classes and confidences, and stage times of one image."""
+        if self.stemwise:
+            return self._analyse_stems(image_bgr, nir)
         if self.pixelwise:
             return self._analyse_pixelwise(image_bgr, nir)
         mask, labels, comps, timings = self.segment(image_bgr, nir)
@@ -262,6 +276,76 @@ class Detector:
             "components": (t3 - t2) * 1e3,
         }
         return Analysis(mask, labels, comps, predicted, confidence, timings)
+
+    def _analyse_stems(self, image_bgr: np.ndarray, nir: np.ndarray | None) -> Analysis:
+        """Contract v3: the plants are the stems the model finds and the pixels that vote for
+        them (``vision.stems.decode``)."""
+        model = self.classifier
+        h, w = image_bgr.shape[:2]
+        mmpp = self.mm_per_px(w)
+        cfg = self.config
+        t0 = time.perf_counter()
+        mask = vegetation_mask(image_bgr, nir, cfg, mmpp)
+        t1 = time.perf_counter()
+        x, valid = model_input(image_bgr, nir, mmpp / model.input_mm_per_px, model.size_multiple)
+        scores, stems, offsets = model.predict(x)
+        t2 = time.perf_counter()
+        min_area_px = _size_px(cfg, mmpp)[0]
+        inst = decode(
+            scores,
+            stems,
+            offsets,
+            mask,
+            valid_wh=valid,
+            image_wh=(w, h),
+            stride=model.output_stride,
+            crop_index=model.crop_index,
+            weed_index=model.weed_index,
+            stem_classes=model.stem_classes,
+            out_mm_per_px=model.input_mm_per_px * model.output_stride,
+            decode_params=model.decode,
+            min_area_px=min_area_px,
+        )
+        comps, stems_px = inst.components, inst.stems_px
+        margin = cfg.border_margin_px
+        if margin > 0:
+            keep = [
+                i
+                for i, c in enumerate(comps)
+                if c.box_px[0] >= margin
+                and c.box_px[1] >= margin
+                and c.box_px[0] + c.box_px[2] <= w - margin
+                and c.box_px[1] + c.box_px[3] <= h - margin
+            ]
+        else:
+            keep = list(range(len(comps)))
+        predicted, confidence = [], []
+        for i in keep:
+            q = inst.weed_share[i]
+            # a crop plant the model is unsure of is treated as a weed (min_crop_confidence);
+            # so is one that grows from a weed stem
+            is_weed = (
+                q > 0.5
+                or 1.0 - q < cfg.min_crop_confidence
+                or (self.weed_stems_decide and inst.stem_class[i] == "weed")
+            )
+            predicted.append("weed" if is_weed else "crop")
+            confidence.append(q if is_weed else 1.0 - q)
+        t3 = time.perf_counter()
+        timings = {
+            "mask": (t1 - t0) * 1e3,
+            "classify": (t2 - t1) * 1e3,
+            "components": (t3 - t2) * 1e3,
+        }
+        return Analysis(
+            mask,
+            inst.labels,
+            [comps[i] for i in keep],
+            predicted,
+            confidence,
+            timings,
+            [stems_px[i] for i in keep],
+        )
 
     def _absorb_doubtful_weeds(
         self,
@@ -329,8 +413,15 @@ class Detector:
                 frame_id=int(frame_id),
                 camera_id=int(camera_id),
                 area_mm2=c.area_px * mmpp * mmpp,
+                stem_px=stem,
             )
-            for c, label, conf in zip(a.components, a.predicted, a.confidence, strict=True)
+            for c, label, conf, stem in zip(
+                a.components,
+                a.predicted,
+                a.confidence,
+                a.stems_px if a.stems_px is not None else [None] * len(a.components),
+                strict=True,
+            )
         )
         h, w = image_bgr.shape[:2]
         return FrameDetections(
