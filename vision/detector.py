@@ -27,7 +27,7 @@ from vision.detection import Detection, FrameDetections
 from vision.mask import vegetation_mask
 from vision.patches import extract_patches
 from vision.pixelwise import model_input, weed_share
-from vision.stems import StemModel, decode, load_any_model
+from vision.stems import StemModel, decode, label_instances, load_any_model
 
 logger = logging.getLogger(__name__)
 
@@ -319,18 +319,11 @@ class Detector:
             ]
         else:
             keep = list(range(len(comps)))
-        predicted, confidence = [], []
-        for i in keep:
-            q = inst.weed_share[i]
-            # a crop plant the model is unsure of is treated as a weed (min_crop_confidence);
-            # so is one that grows from a weed stem
-            is_weed = (
-                q > 0.5
-                or 1.0 - q < cfg.min_crop_confidence
-                or (self.weed_stems_decide and inst.stem_class[i] == "weed")
-            )
-            predicted.append("weed" if is_weed else "crop")
-            confidence.append(q if is_weed else 1.0 - q)
+        predicted, confidence = label_instances(
+            inst, model.decode["weed_share"], cfg.min_crop_confidence, self.weed_stems_decide
+        )
+        predicted = [predicted[i] for i in keep]
+        confidence = [confidence[i] for i in keep]
         t3 = time.perf_counter()
         timings = {
             "mask": (t1 - t0) * 1e3,

@@ -52,9 +52,15 @@ CONTRACT_VERSION = 3
 STEMS_OUTPUT = "stems"
 OFFSETS_OUTPUT = "offsets"
 #: How the outputs are read when the metadata's ``decode`` table does not say.
-DECODE_DEFAULTS = {"stem_threshold": 0.3, "stem_min_distance_mm": 4.0, "vote_radius_mm": 8.0}
+DECODE_DEFAULTS = {
+    "stem_threshold": 0.3,
+    "stem_min_distance_mm": 4.0,
+    "vote_radius_mm": 8.0,
+    "weed_share": 0.5,
+}
 _DECODE_RANGES = {
     "stem_threshold": (0.0, 1.0),
+    "weed_share": (0.0, 1.0),
     "stem_min_distance_mm": (0.0, 100.0),
     "vote_radius_mm": (0.0, 100.0),
 }
@@ -369,7 +375,8 @@ def decode(
     out_mm_per_px : float
         Ground size of an output pixel.
     decode_params : dict[str, float]
-        ``stem_threshold``, ``stem_min_distance_mm``, ``vote_radius_mm``.
+        ``stem_threshold``, ``stem_min_distance_mm``, ``vote_radius_mm`` and ``weed_share``
+        (a pixel is weed where ``P(weed) / (P(crop) + P(weed))`` exceeds it; default 0.5).
     min_area_px : int
         Plants with fewer image pixels are dropped (noise).
     """
@@ -411,7 +418,7 @@ def decode(
         ry = np.clip(np.round(ty).astype(np.int64), 0, ho - 1)
         near = inside & (dist[ry, rx] <= decode_params["vote_radius_mm"] / out_mm_per_px)
         owner[near] = peak_of_label[lab[ry[near], rx[near]]]
-    weed_px = share[vy, vx] > 0.5
+    weed_px = share[vy, vx] > decode_params.get("weed_share", 0.5)
     crop_stem = np.zeros(n_peaks + 1, bool)
     crop_stem[1:] = np.array([stem_classes[c] != "weed" for c in pcls], bool)
     # a weed pixel is never given to a crop stem: it joins the weeds without a stem
@@ -502,6 +509,22 @@ def decode(
             peaks.append(from_peak[old - 1])
             stem_cls.append(stem_classes[int(pcls[old - 1])] if old <= n_peaks else None)
     return Instances(labels, comps, shares, stems_px, peaks, stem_cls)
+
+
+def label_instances(
+    inst: Instances, weed_share: float, min_crop_confidence: float, weed_stems_decide: bool
+) -> tuple[list[str], list[float]]:
+    """Class and confidence of each plant: weed when the mean weed share of its pixels exceeds
+    ``weed_share``, when its crop share is under ``min_crop_confidence`` (an uncertain plant is
+    a weed) or, with ``weed_stems_decide``, when it grows from a stem of the weed stem map."""
+    labels, conf = [], []
+    for q, sc in zip(inst.weed_share, inst.stem_class, strict=True):
+        is_weed = (
+            q > weed_share or 1.0 - q < min_crop_confidence or (weed_stems_decide and sc == "weed")
+        )
+        labels.append("weed" if is_weed else "crop")
+        conf.append(q if is_weed else 1.0 - q)
+    return labels, conf
 
 
 def from_output_px(x: Any, y: Any, fx: float, fy: float, stride: int) -> tuple[Any, Any]:

@@ -232,3 +232,39 @@ def test_weeds_touching_beet_leaves_are_found_as_plants_of_their_own():
     assert n >= 10, f"only {n} touching weeds in the held-out frames"
     assert own >= 0.75 * n, f"{own} of {n} touching weeds found as their own plant"
     assert own > own_v1
+
+
+def _have_torch() -> bool:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _have_torch(), reason="training needs the train extra (torch)")
+def test_stem_training_is_reproducible_from_its_seed_and_meets_contract_v3(tmp_path):
+    from unitconfig import load_unit_config
+    from vision.training.stems import StemSpec, train_stems
+
+    spec = StemSpec(
+        seed=3,
+        train_seeds=(1, 2),
+        val_seeds=(),
+        scales=(0.25,),
+        frames_per_seed=1,
+        crop_px=64,
+        batch=2,
+        steps=3,
+        threads=1,
+    )
+    unit = load_unit_config()
+    a = train_stems(unit, spec, tmp_path / "a.onnx", validate_after=False)
+    b = train_stems(unit, spec, tmp_path / "b.onnx", validate_after=False)
+    assert (tmp_path / "a.onnx").read_bytes() == (tmp_path / "b.onnx").read_bytes()
+    assert a["model"]["sha256"] == b["model"]["sha256"]
+    assert a["training"]["data"]["sha256"] == b["training"]["data"]["sha256"]
+    assert a["training"]["data"]["train_frames"] == 2
+    assert a["training"]["export_max_abs_diff"] < 1e-4  # the ONNX graph is the torch network
+    model = StemModel(tmp_path / "a.onnx")  # what the script writes meets contract v3
+    assert model.stem_classes == ["crop", "weed"] and model.output_stride == 2

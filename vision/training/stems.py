@@ -525,6 +525,7 @@ DECODE = {
     "stem_threshold": 0.3,
     "stem_min_distance_mm": 4.0,
     "vote_radius_mm": 8.0,
+    "weed_share": 0.5,
 }
 
 
@@ -656,6 +657,132 @@ def validate_model(unit_config: Any, model_path: Path, spec: StemSpec) -> dict[s
     return meta
 
 
+def tune_decode(unit_config: Any, model_path: Path, spec: StemSpec) -> list[dict[str, Any]]:
+    """Score a grid of decoding settings on the validation seeds (never on held-out ones).
+
+    The model runs once per frame; each setting decodes its outputs again. Returns one row per
+    setting with the per-stage weed recall, crop precision and stem error median, best first
+    (the largest of the smallest weed recall and crop precision over the stages).
+    """
+    import itertools
+
+    from vision.config import VisionConfig
+    from vision.evaluation import ObjectScores, majority_id, overlaps, truth_tables
+    from vision.mask import vegetation_mask
+    from vision.stems import StemModel, decode, label_instances
+
+    cam = unit_config.detection_camera
+    model = StemModel(model_path)
+    cfg = unit_config.section("vision", VisionConfig)
+    cached = []
+    for i, seed in enumerate(spec.val_seeds):
+        stage = spec.stages[i % len(spec.stages)]
+        scale = spec.scales[(i // len(spec.stages)) % len(spec.scales)]
+        mmpp = cam.mm_per_px / scale
+        var = pass_variation(spec.seed, seed)
+        for f in scenario_frames(unit_config, seed, stage, scale, spec.frames_per_seed, **var):
+            mask = vegetation_mask(f.image, f.nir, cfg, mmpp)
+            x, valid = model_input(f.image, f.nir, mmpp / model.input_mm_per_px, SIZE_MULTIPLE)
+            cached.append((stage, mmpp, f.truth, mask, valid, model.predict(x)))
+    grid = {
+        "weed_share": (0.3, 0.4, 0.5),
+        "stem_threshold": (0.25, 0.4),
+        "vote_radius_mm": (0.5, 8.0),
+        "weed_stems_decide": (True, False),
+    }
+    rows = []
+    for values in itertools.product(*grid.values()):
+        setting = dict(zip(grid, values, strict=True))
+        params = {**model.decode, **{k: v for k, v in setting.items() if k in DECODE}}
+        params["weed_share"] = setting["weed_share"]
+        per: dict[str, tuple[ObjectScores, list[float]]] = {}
+        for stage, mmpp, truth, mask, valid, (sc, st, of) in cached:
+            h, w = mask.shape
+            inst = decode(
+                sc,
+                st,
+                of,
+                mask,
+                valid_wh=valid,
+                image_wh=(w, h),
+                stride=model.output_stride,
+                crop_index=model.crop_index,
+                weed_index=model.weed_index,
+                stem_classes=model.stem_classes,
+                out_mm_per_px=model.input_mm_per_px * model.output_stride,
+                decode_params=params,
+                min_area_px=int(np.ceil(cfg.min_area_mm2 / mmpp**2)),
+            )
+            pred, _ = label_instances(
+                inst, setting["weed_share"], cfg.min_crop_confidence, setting["weed_stems_decide"]
+            )
+            ovs = overlaps(inst.labels, inst.components, truth.label)
+            cls, area, counted = truth_tables(truth.plants, mmpp, spec.min_visible_mm2)
+            acc = per.setdefault(stage, (ObjectScores(), []))
+            acc[0].add_frame(pred, ovs, cls, area, counted)
+            best: dict[int, tuple[int, int]] = {}
+            for j, ov in enumerate(ovs):
+                pid = majority_id(ov)
+                if pid and (pid not in best or ov[pid] > best[pid][1]):
+                    best[pid] = (j, ov[pid])
+            for p in truth.plants:
+                s_ = inst.stems_px[best[p.plant_id][0]] if p.plant_id in best else None
+                inside = 0 <= p.stem_px[0] < w and 0 <= p.stem_px[1] < h
+                if s_ is not None and inside and p.plant_id in counted:
+                    acc[1].append(math.hypot(s_[0] - p.stem_px[0], s_[1] - p.stem_px[1]) * mmpp)
+        row: dict[str, Any] = {"setting": setting}
+        for stage, (o, e) in sorted(per.items()):
+            row[stage] = {
+                "weed_recall": round(100 * o.recall("weed"), 1),
+                "crop_precision": round(100 * o.precision("crop"), 1),
+                "weed_precision": round(100 * o.precision("weed"), 1),
+                "crop_recall": round(100 * o.recall("crop"), 1),
+                "stem_median_mm": round(float(np.median(e)), 2) if e else None,
+            }
+        row["worst"] = min(
+            float(np.nan_to_num(min(v["weed_recall"], v["crop_precision"])))
+            for k, v in row.items()
+            if k in STAGES
+        )
+        rows.append(row)
+        logger.info("%s", json.dumps(row))
+    rows.sort(key=lambda r: -r["worst"])
+    return rows
+
+
+#: How far a fresh full training run may land from the committed model's validation figures
+#: (percentage points of weed recall and crop precision per stage; mm of stem error median).
+CHECK_TOLERANCE = {"percent": 3.0, "stem_mm": 0.5}
+
+
+def check_reproduction(unit_config: Any, committed: Path, work_dir: Path) -> dict[str, Any]:
+    """Train again with the committed model's spec and say whether the run reproduces the
+    committed model (the same bytes) or lands within :data:`CHECK_TOLERANCE` of its validation
+    figures, or neither."""
+    meta = json.loads(committed.with_suffix(".json").read_text())
+    raw = meta["training"]["spec"]
+    spec = StemSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    out = work_dir / committed.name
+    fresh = train_stems(unit_config, spec, out, validate_after=True)
+    if fresh["model"]["sha256"] == meta["model"]["sha256"]:
+        return {"verdict": "identical", "sha256": meta["model"]["sha256"]}
+    key = "metrics_validation"
+    a = meta["training"][key]["objectwise_percent_and_stems"]
+    b = fresh["training"][key]["objectwise_percent_and_stems"]
+    worst: dict[str, float] = {}
+    for stage in a:
+        for k in ("recall_weed", "precision_crop"):
+            worst[f"{stage} {k}"] = abs((a[stage][k] or 0.0) - (b[stage][k] or 0.0))
+        worst[f"{stage} stem_error_median_mm"] = abs(
+            (a[stage]["stem_error_median_mm"] or 0.0) - (b[stage]["stem_error_median_mm"] or 0.0)
+        )
+    ok = all(
+        v <= CHECK_TOLERANCE["stem_mm" if k.endswith("_mm") else "percent"]
+        for k, v in worst.items()
+    )
+    return {"verdict": "within tolerance" if ok else "outside tolerance", "differences": worst}
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m vision.training.stems``: train the committed stem model (seed 0)."""
     import argparse
@@ -680,6 +807,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--validate-only", action="store_true", help="only score --out on the validation seeds"
     )
+    p.add_argument(
+        "--tune", action="store_true", help="score decoding settings of --out (validation seeds)"
+    )
+    p.add_argument(
+        "--check",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="train again with --out's recorded spec into DIR and say whether it reproduces it",
+    )
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("sim").setLevel(logging.WARNING)
@@ -695,6 +832,14 @@ def main(argv: list[str] | None = None) -> int:
         threads=args.threads,
     )
     unit = load_unit_config(args.config)
+    if args.check is not None:
+        result = check_reproduction(unit, args.out, args.check)
+        print(json.dumps(result, indent=2))
+        return 0 if result["verdict"] != "outside tolerance" else 1
+    if args.tune:
+        for row in tune_decode(unit, args.out, spec)[:5]:
+            print(json.dumps(row))
+        return 0
     if args.validate_only:
         meta = validate_model(unit, args.out, spec)
     else:
