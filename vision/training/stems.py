@@ -519,13 +519,14 @@ def _check_export(net: Any, model_bytes: bytes, seed: int) -> float:
     return float(max(np.abs(g - r).max() for g, r in zip(got, ref, strict=True)))
 
 
-#: How the detector reads the outputs (docs/vision-model-contract.md, "stems"); tuned on the
-#: validation seeds, never on held-out ones.
+#: How the detector reads the outputs (docs/vision-model-contract.md, version 3); chosen with
+#: ``--tune`` on the validation seeds, never on held-out ones: the largest smallest (over the
+#: stages) of weed recall and crop precision, ties within a point broken by the stem error.
 DECODE = {
-    "stem_threshold": 0.3,
+    "stem_threshold": 0.25,
     "stem_min_distance_mm": 4.0,
     "vote_radius_mm": 8.0,
-    "weed_share": 0.5,
+    "weed_share": 0.3,
 }
 
 
