@@ -57,8 +57,10 @@ DECODE_DEFAULTS = {
     "stem_min_distance_mm": 4.0,
     "vote_radius_mm": 8.0,
     "weed_share": 0.5,
+    "absorb_mm": 0.0,
 }
 _DECODE_RANGES = {
+    "absorb_mm": (0.0, 100.0),
     "stem_threshold": (0.0, 1.0),
     "weed_share": (0.0, 1.0),
     "stem_min_distance_mm": (0.0, 100.0),
@@ -99,7 +101,11 @@ def metadata_problems_v3(meta: dict[str, Any]) -> list[str]:
             )
         for k, (lo, hi) in _DECODE_RANGES.items():
             v = decode.get(k, DECODE_DEFAULTS[k])
-            if isinstance(v, bool) or not isinstance(v, int | float) or not lo < v < hi:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (lo < v < hi or (k == "absorb_mm" and v == 0))
+            ):
                 problems.append(f"key 'decode.{k}': expected a number in ({lo}, {hi}), got {v!r}")
     return problems
 
@@ -431,6 +437,7 @@ def decode(
     ]
     from_peak = [True] * n_peaks
     free = owner == 0
+    stemless: list[int] = []
     if n_peaks:
         iy = np.clip(np.round(py).astype(np.int64), 0, ho - 1)
         ix = np.clip(np.round(px).astype(np.int64), 0, wo - 1)
@@ -464,7 +471,27 @@ def decode(
             target[part] = n
             stem_out.append((float(np.median(sx[part])), float(np.median(sy[part]))))
             from_peak.append(False)
+            if not is_weed:
+                stemless.append(n)
         inst[qy, qx] = target
+    absorb_px = decode_params.get("absorb_mm", 0.0) / out_mm_per_px
+    if stemless and absorb_px >= 1:
+        # crop fragments without a stem of their own join the plant they touch (a fragment of
+        # crop pixels on a weed is part of that weed), up to absorb_mm from it
+        free_map = np.isin(inst, stemless)
+        grown = np.where(free_map, 0, inst)
+        kernel = np.ones((3, 3), np.uint8)
+        for _ in range(int(absorb_px)):
+            reach = free_map & (grown == 0)
+            if not reach.any():
+                break
+            dil = cv2.dilate(grown.astype(np.float32), kernel).astype(np.int32)
+            take = reach & (dil > 0)
+            if not take.any():
+                break
+            grown[take] = dil[take]
+        joined = free_map & (grown > 0)
+        inst[joined] = grown[joined]
     # sizes from the share of vegetation under each output pixel (no pass over the image)
     px_area = (W / wo) * (H / ho)
     veg_ids = inst[vy, vx]

@@ -130,6 +130,24 @@ def test_without_useful_votes_pixels_join_the_stems_inside_their_component():
     assert inst.stem_class == ["weed"] and len(inst.components) == 1
 
 
+def test_crop_fragments_without_a_stem_join_the_plant_they_touch_when_asked():
+    """A strip of crop-looking pixels at the weed's edge, voting for no stem: a crop plant of its
+    own by default (absorb_mm 0), part of the weed with absorb_mm."""
+    scores, stems, offsets, mask, crop, weed = _outputs()
+    gy, gx = np.mgrid[0:40, 0:60]
+    strip = (gx >= 37) & (gx <= 39) & (abs(gy - 20) <= 2)
+    mask[strip] = 1
+    scores[0, :, strip] = 0.05
+    scores[0, 1, strip] = 0.9
+    offsets[0, 0, strip] = 40.0  # votes out of the image
+    inst = _decode(scores, stems, offsets, mask)
+    assert len(inst.components) == 3
+    inst = _decode(scores, stems, offsets, mask, decode_params={**PARAMS, "absorb_mm": 5.0})
+    assert len(inst.components) == 2
+    w = inst.stem_class.index("weed")
+    assert (inst.labels[strip] == w + 1).all() and (inst.labels[weed] == w + 1).all()
+
+
 def test_stems_map_back_through_resampling_and_stride():
     """Outputs at stride 2 of an input at half the image's size: stems in image pixels."""
     scores, stems, offsets, mask, *_ = _outputs()

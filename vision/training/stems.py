@@ -527,6 +527,7 @@ DECODE = {
     "stem_min_distance_mm": 4.0,
     "vote_radius_mm": 8.0,
     "weed_share": 0.3,
+    "absorb_mm": 0.0,
 }
 
 
@@ -687,9 +688,10 @@ def tune_decode(unit_config: Any, model_path: Path, spec: StemSpec) -> list[dict
             cached.append((stage, mmpp, f.truth, mask, valid, model.predict(x)))
     grid = {
         "weed_share": (0.3, 0.4, 0.5),
-        "stem_threshold": (0.25, 0.4),
-        "vote_radius_mm": (0.5, 8.0),
-        "weed_stems_decide": (True, False),
+        "stem_threshold": (0.25,),
+        "vote_radius_mm": (8.0,),
+        "absorb_mm": (0.0, 10.0, 30.0),
+        "weed_stems_decide": (True,),
     }
     rows = []
     for values in itertools.product(*grid.values()):
