@@ -22,7 +22,6 @@ its pixels' weed share, with the same rule as the v2 route: a crop plant less su
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from dataclasses import dataclass
@@ -640,12 +639,3 @@ def validation_figures(unit_config: Any, model_path: Path, spec: Any) -> dict[st
             "stems_scored": len(e),
         }
     return {"objectwise_percent_and_stems": out, "seeds": list(spec.val_seeds)}
-
-
-def read_stem_metadata(path: Path) -> dict[str, Any]:
-    """The metadata of a v3 model, checked (what :class:`StemModel` reads)."""
-    meta = read_metadata(path, (CONTRACT_VERSION,))
-    problems = metadata_problems_v3(meta)
-    if problems:
-        raise ContractError(f"{path}: " + "; ".join(problems))
-    return json.loads(json.dumps(meta))
