@@ -523,7 +523,7 @@ def _check_export(net: Any, model_bytes: bytes, seed: int) -> float:
 #: ``--tune`` on the validation seeds, never on held-out ones: the largest smallest (over the
 #: stages) of weed recall and crop precision, ties within a point broken by the stem error.
 DECODE = {
-    "stem_threshold": 0.25,
+    "stem_threshold": 0.1,
     "stem_min_distance_mm": 4.0,
     "vote_radius_mm": 8.0,
     "weed_share": 0.3,
@@ -687,10 +687,10 @@ def tune_decode(unit_config: Any, model_path: Path, spec: StemSpec) -> list[dict
             x, valid = model_input(f.image, f.nir, mmpp / model.input_mm_per_px, SIZE_MULTIPLE)
             cached.append((stage, mmpp, f.truth, mask, valid, model.predict(x)))
     grid = {
-        "weed_share": (0.3, 0.4, 0.5),
-        "stem_threshold": (0.25,),
+        "weed_share": (0.3, 0.5),
+        "stem_threshold": (0.05, 0.1, 0.25),
         "vote_radius_mm": (8.0,),
-        "absorb_mm": (0.0, 10.0, 30.0),
+        "absorb_mm": (0.0,),
         "weed_stems_decide": (True,),
     }
     rows = []
