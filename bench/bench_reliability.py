@@ -37,6 +37,7 @@ it, the targets fired more than once, the valve on-times above the PLC's limits
 
     python -m bench reliability                            # everything (about 17 min)
     python -m bench.bench_reliability --parts faults       # only the fault injection
+    python -m bench.bench_reliability --parts st           # only one fuzzed kind (see FUZZ_KINDS)
     python -m bench.bench_reliability --quick              # small counts: a test of the bench
 """
 
@@ -1119,34 +1120,39 @@ def figures_of(t: Tally, command: str) -> list[dict[str, Any]]:
     ]  # fmt: skip
 
 
-def run_fuzz(n: int, seed: int = 1) -> list[Tally]:
-    """Every kind, ``n`` inputs each; the tallies in order targets, commands, modbus, unit files,
-    ST sources."""
+FUZZ_KINDS = ("targets", "commands", "modbus", "units", "st")
+"""The fuzzed kinds, by the names ``--parts`` takes (``fuzz`` means all of them)."""
+
+
+def run_fuzz(n: int, seed: int = 1, kinds: tuple[str, ...] = FUZZ_KINDS) -> list[Tally]:
+    """The ``kinds`` (default: every kind), ``n`` inputs each; the tallies in the order of
+    :data:`FUZZ_KINDS` (targets, commands, modbus, unit files, ST sources)."""
     quiet = {name: logging.getLogger(name) for name in ("gateway", "plc.runtime.modbus_pdu")}
     levels = {name: lg.level for name, lg in quiet.items()}
     for lg in quiet.values():  # every rejected input logs a line: 100,000 of them
         lg.setLevel(logging.ERROR)
     try:
-        return _run_fuzz(n, seed)
+        return _run_fuzz(n, seed, kinds)
     finally:
         for name, lg in quiet.items():
             lg.setLevel(levels[name])
 
 
-def _run_fuzz(n: int, seed: int) -> list[Tally]:
-    t0 = time.monotonic()
-    targets, commands = asyncio.run(_fuzz_gateway(n, n, seed))
-    log.info("gateway fuzz: %.1f s", time.monotonic() - t0)
-    t0 = time.monotonic()
-    modbus = _fuzz_modbus(n, seed)
-    log.info("modbus fuzz: %.1f s", time.monotonic() - t0)
-    t0 = time.monotonic()
-    units = _fuzz_unit_files(n, seed)
-    log.info("unit file fuzz: %.1f s", time.monotonic() - t0)
-    t0 = time.monotonic()
-    st = _fuzz_st_sources(n, seed)
-    log.info("ST source fuzz: %.1f s", time.monotonic() - t0)
-    return [targets, commands, modbus, units, st]
+def _run_fuzz(n: int, seed: int, kinds: tuple[str, ...]) -> list[Tally]:
+    out: list[Tally] = []
+    if "targets" in kinds or "commands" in kinds:
+        t0 = time.monotonic()
+        targets, commands = asyncio.run(
+            _fuzz_gateway(n if "targets" in kinds else 0, n if "commands" in kinds else 0, seed)
+        )
+        log.info("gateway fuzz: %.1f s", time.monotonic() - t0)
+        out += [t for k, t in (("targets", targets), ("commands", commands)) if k in kinds]
+    for kind, run in (("modbus", _fuzz_modbus), ("units", _fuzz_unit_files), ("st", _fuzz_st_sources)):
+        if kind in kinds:
+            t0 = time.monotonic()
+            out.append(run(n, seed))
+            log.info("%s fuzz: %.1f s", kind, time.monotonic() - t0)
+    return out
 
 
 N_QUICK_FAULTS = 3
@@ -1157,10 +1163,12 @@ def main(quick: bool = False, seed: int = 1, parts: str = "fuzz,faults") -> list
     :data:`N_QUICK_FAULTS` faults of each kind; ``parts``: ``fuzz``, ``faults`` or both."""
     command = ".venv/bin/python -m bench.bench_reliability --quick" if quick else COMMAND
     out: list[dict[str, Any]] = []
-    if "fuzz" in parts:
-        for t in run_fuzz(N_QUICK if quick else N_FULL, seed):
+    asked = {p.strip() for p in parts.split(",")}
+    kinds = FUZZ_KINDS if "fuzz" in asked else tuple(k for k in FUZZ_KINDS if k in asked)
+    if kinds:
+        for t in run_fuzz(N_QUICK if quick else N_FULL, seed, kinds):
             out += figures_of(t, command)
-    if "faults" in parts:
+    if "faults" in asked:
         n = N_QUICK_FAULTS if quick else None
         t0 = time.monotonic()
         r = run_faults(n or N_KILLS, n or N_RESTARTS, seed)
@@ -1173,7 +1181,12 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help=f"{N_QUICK} inputs of each kind")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--parts", default="fuzz,faults", help="fuzz, faults or both (default)")
+    ap.add_argument(
+        "--parts",
+        default="fuzz,faults",
+        help="comma-separated: fuzz (every fuzzed kind) or some of "
+        f"{', '.join(FUZZ_KINDS)}; faults (default: fuzz,faults)",
+    )
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("gateway").setLevel(logging.CRITICAL)  # every rejected message logs a line

@@ -1633,8 +1633,27 @@ class Checker:
                 if c is not NOCONST:
                     e.const = not c  # type: ignore[attr-defined]
                 return T.BOOL
-            if b.kind == "bit" or t is T.ANY_INT_LIT:
-                if c is not NOCONST and b.kind == "bit":
+            if t is T.ANY_INT_LIT:
+                # An untyped integer literal has no width of its own to invert: it takes the
+                # bit string type the context asks for (w := NOT 16#00FF for a WORD w), or the
+                # program is refused here (the compiler would have no width to mask with).
+                eb = T.base_of(expected) if expected is not None else None
+                if not (isinstance(eb, T.ElemType) and eb.kind == "bit"):
+                    ctx = f" in a {expected} context" if expected not in (None, T.ERROR) else ""
+                    self.err(
+                        e.pos,
+                        f"NOT on an untyped integer literal{ctx}: expected a BOOL or bit string "
+                        "operand; write a typed literal (e.g. WORD#16#00FF)",
+                    )
+                    return T.ERROR
+                if c is not NOCONST:
+                    if not T.fits(c, eb):
+                        self.err(e.pos, f"NOT of {c}: value out of range for {eb}")
+                        return T.ERROR
+                    e.const = (~c) & ((1 << eb.bits) - 1)  # type: ignore[attr-defined]
+                return eb
+            if b.kind == "bit":
+                if c is not NOCONST:
                     e.const = (~c) & ((1 << b.bits) - 1)  # type: ignore[attr-defined]
                 return b
             self.err(e.pos, f"NOT on {t}; expected BOOL or a bit string")
