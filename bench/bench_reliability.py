@@ -21,7 +21,9 @@ Kinds (each driven in this process, seeded, so a run can be repeated exactly):
   every error must be a ``ConfigError`` whose every line names the file and a key (or says TOML
   syntax error with its line).
 
-The HMI (hmi/) is not fuzzed here: it is being rewritten (accounts, CSRF) at the time of writing.
+- **HMI requests**: raw HTTP requests against the HMI server on 127.0.0.1 with the fake gateway
+  of its tests behind it (:mod:`bench.fuzz_hmi` says what is sent and what is counted, among it
+  any state change without a valid session and CSRF token).
 
 Counted per kind: inputs, rejected cleanly, crashes (an exception escaping the handler, one the
 handler caught as a bug: ``handler_errors``, the soft PLC's internal-error answer, or the running
@@ -1120,13 +1122,13 @@ def figures_of(t: Tally, command: str) -> list[dict[str, Any]]:
     ]  # fmt: skip
 
 
-FUZZ_KINDS = ("targets", "commands", "modbus", "units", "st")
+FUZZ_KINDS = ("targets", "commands", "modbus", "units", "st", "hmi")
 """The fuzzed kinds, by the names ``--parts`` takes (``fuzz`` means all of them)."""
 
 
 def run_fuzz(n: int, seed: int = 1, kinds: tuple[str, ...] = FUZZ_KINDS) -> list[Tally]:
     """The ``kinds`` (default: every kind), ``n`` inputs each; the tallies in the order of
-    :data:`FUZZ_KINDS` (targets, commands, modbus, unit files, ST sources)."""
+    :data:`FUZZ_KINDS` (targets, commands, modbus, unit files, ST sources, HMI requests)."""
     quiet = {name: logging.getLogger(name) for name in ("gateway", "plc.runtime.modbus_pdu")}
     levels = {name: lg.level for name, lg in quiet.items()}
     for lg in quiet.values():  # every rejected input logs a line: 100,000 of them
@@ -1147,11 +1149,21 @@ def _run_fuzz(n: int, seed: int, kinds: tuple[str, ...]) -> list[Tally]:
         )
         log.info("gateway fuzz: %.1f s", time.monotonic() - t0)
         out += [t for k, t in (("targets", targets), ("commands", commands)) if k in kinds]
-    for kind, run in (("modbus", _fuzz_modbus), ("units", _fuzz_unit_files), ("st", _fuzz_st_sources)):
+    for kind, run in (
+        ("modbus", _fuzz_modbus),
+        ("units", _fuzz_unit_files),
+        ("st", _fuzz_st_sources),
+    ):
         if kind in kinds:
             t0 = time.monotonic()
             out.append(run(n, seed))
             log.info("%s fuzz: %.1f s", kind, time.monotonic() - t0)
+    if "hmi" in kinds:
+        from bench import fuzz_hmi
+
+        t0 = time.monotonic()
+        out.append(fuzz_hmi.run(n, seed))
+        log.info("hmi fuzz: %.1f s", time.monotonic() - t0)
     return out
 
 

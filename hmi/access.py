@@ -60,7 +60,10 @@ def origin_allowed(origin: str | None, host: str | None, allowed: frozenset[str]
     """An ``Origin`` of this HMI: http(s), a host of the allow-list, the port of ``Host``."""
     if not origin or not host or origin == "null":
         return False
-    parts = urlsplit(origin)
+    try:
+        parts = urlsplit(origin)
+    except ValueError:  # "http://[::1": an unclosed IPv6 bracket
+        return False
     if parts.scheme not in ("http", "https") or parts.path not in ("", "/"):
         return False
     try:

@@ -41,8 +41,10 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from aiohttp import WSMsgType, web
+from aiohttp.http_exceptions import HttpProcessingError
 from pydantic import BaseModel, ValidationError
 
 from gateway.messages import COMMANDS, ManualCommand
@@ -88,6 +90,9 @@ COOKIE = "hmi_session"
 CSRF_HEADER = "X-CSRF-Token"
 MAX_BODY_BYTES = 64 * 1024
 SAFE_METHODS = frozenset({"GET", "HEAD"})
+SINGLE_HEADERS = ("Host", "Origin", "Content-Type", CSRF_HEADER)
+"""Headers the access rules read: a request giving one of them twice is refused (400), as is
+one naming the session cookie twice (which copy a check reads would otherwise decide)."""
 SESSION = web.RequestKey("session", Session | None)  # type: ignore[arg-type]
 """The request's session (from its cookie), None without one."""
 AUDIT = web.RequestKey("audit", dict)
@@ -186,6 +191,45 @@ class HmiSettings:
                 raise ValueError(f"{name}={getattr(self, name)}: expected > 0")
 
 
+class _ClientErrorLog(logging.Filter):
+    """aiohttp logs every request it cannot parse (a 400 it answers itself) as an error with a
+    traceback; on a network anyone can fill the log so. This turns those into one warning line;
+    errors of the server itself are left as they are."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        if isinstance(exc, web.RequestPayloadError):  # a body it could not decode or frame
+            exc = exc.__cause__
+        if isinstance(exc, HttpProcessingError) and 400 <= exc.code < 500:
+            record.msg = "refused a malformed request%s: %s"
+            record.args = (f" from {record.args[0]}" if record.args else "", exc.message)
+            record.levelno, record.levelname = logging.WARNING, "WARNING"
+            record.exc_info = record.exc_text = None
+        return True
+
+
+CLIENT_ERROR_LOG = _ClientErrorLog()
+
+
+class BodyError(Exception):
+    """A request body that is not one JSON value (the text says why)."""
+
+
+async def _json_body(request: web.Request) -> Any:
+    """The request's JSON body, or a :class:`BodyError` (returned, not raised) saying why not:
+    not UTF-8, not JSON, nested too deeply for the parser, or cut off by the client."""
+    try:
+        return await request.json()
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        return BodyError(f"not JSON ({exc})")
+    except RecursionError:
+        return BodyError("not JSON (nested too deeply)")
+    except ConnectionError:
+        return BodyError("the client closed the connection before the end of the body")
+    except web.RequestPayloadError as exc:  # broken chunks, a compressed body that is not
+        return BodyError(f"unreadable ({exc.__cause__ or exc})")
+
+
 class _BadRequest(Exception):
     """A command the HMI does not send; the text says which key and what was expected."""
 
@@ -277,6 +321,9 @@ class HmiServer:
         self._login_by_client = RateLimiter(settings.login_limit)
         self._login_fail_by_name = RateLimiter(settings.login_fail_limit)
         self._clock = time.monotonic
+        server_log = logging.getLogger("aiohttp.server")
+        if CLIENT_ERROR_LOG not in server_log.filters:
+            server_log.addFilter(CLIENT_ERROR_LOG)
         self.app = web.Application(middlewares=[self._guard], client_max_size=MAX_BODY_BYTES)
         self.app.on_response_prepare.append(self._security_headers)
         self.app.add_routes(
@@ -436,7 +483,23 @@ class HmiServer:
 
     def _refusal(self, request: web.Request) -> tuple[int, str] | None:
         """``(HTTP status, reason)`` when the request may not reach its handler."""
+        for name in SINGLE_HEADERS:
+            if len(request.headers.getall(name, ())) > 1:
+                return 400, f"header {name} given more than once"
+        cookies = [
+            c.split("=", 1)[0].strip()
+            for line in request.headers.getall("Cookie", ())
+            for c in line.split(";")
+        ]
+        if cookies.count(COOKIE) > 1:
+            return 400, f"cookie {COOKIE} given more than once"
         host = request.headers.get("Host")
+        if request.raw_path.startswith(("http://", "https://")):
+            # absolute form, "POST http://name/api/..." (RFC 9112 3.2.2): it names the host
+            try:
+                host = urlsplit(request.raw_path).netloc
+            except ValueError:  # "http://[::1/...": an unclosed IPv6 bracket
+                host = None
         if not host_allowed(host, self.allowed_hosts):
             return 403, f"Host {host!r} is not in the allow-list (DNS rebinding?)"
         origin = request.headers.get("Origin")
@@ -447,6 +510,9 @@ class HmiServer:
                 return 403, f"Origin {origin!r} is not this HMI"
             if request.content_type != "application/json":
                 return 415, f"Content-Type {request.content_type!r}: expected application/json"
+            encoding = request.headers.get("Content-Encoding")
+            if encoding is not None and encoding.strip().lower() != "identity":
+                return 415, f"Content-Encoding {encoding!r}: expected none"
         elif origin is not None and not origin_allowed(origin, host, self.allowed_hosts):
             return 403, f"Origin {origin!r} is not this HMI"  # a cross-site WebSocket or fetch
         needed = self._required_role(request)
@@ -491,6 +557,11 @@ class HmiServer:
             except web.HTTPException as exc:  # a 404 of the static files, a 405
                 self._audit_request(request, exc.status)
                 raise
+            except OSError:  # a static file name the file system refuses (too long)
+                if not request.path.startswith("/static/"):
+                    raise
+                self._audit_request(request, 404)
+                raise web.HTTPNotFound() from None
         self._audit_request(request, response.status)
         return response
 
@@ -532,10 +603,7 @@ class HmiServer:
         if wait > 0:
             return self._rate_limited(request, wait, "login attempts from this client")
         self._login_by_client.take(client, now)
-        try:
-            body = await request.json()
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            body = None
+        body = await _json_body(request)
         if (
             not isinstance(body, dict)
             or set(body) != {"account", "password"}
@@ -616,10 +684,7 @@ class HmiServer:
 
     async def _accounts_change(self, request: web.Request) -> web.Response:
         """``{"account", "role", "password"?}`` adds or changes; ``{"account", "delete": true}``."""
-        try:
-            body = await request.json()
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            body = None
+        body = await _json_body(request)
         try:
             if not isinstance(body, dict) or not isinstance(body.get("account"), str):
                 raise AccountsError('body: expected {"account", "role", "password"} or "delete"')
@@ -737,13 +802,10 @@ class HmiServer:
         )
         if wait > 0:
             return self._rate_limited(request, wait, "commands")
+        body = await _json_body(request)
         try:
-            body = await request.json()
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            body = exc
-        try:
-            if isinstance(body, Exception):
-                raise _BadRequest(f"body: not JSON ({body})")
+            if isinstance(body, BodyError):
+                raise _BadRequest(f"body: {body}")
             cmd = self._parse_command(name, body)
         except _BadRequest as exc:
             reason = f"cmd/{name} by {account} from {remote}: {exc}"

@@ -15,12 +15,16 @@ def quick() -> list[br.Tally]:
 
 
 def test_quick_run_is_clean(quick: list[br.Tally]) -> None:
-    assert [t.kind for t in quick] == ["targets", "commands", "modbus", "unit files", "ST sources"]
+    assert [t.kind for t in quick] == [
+        "targets", "commands", "modbus", "unit files", "ST sources", "HMI requests"
+    ]  # fmt: skip
     for t in quick:
         assert t.inputs == br.N_QUICK, t.kind
         assert (t.crashes, t.hangs, t.failures) == (0, 0, []), t.kind
         assert 0 < t.rejected < t.inputs, t.kind  # both refused and accepted inputs were tried
-    targets, _, modbus, units, st = quick
+    targets, _, modbus, units, st, hmi = quick
+    assert hmi.extra["unauthorised_state_changes"] == 0 and hmi.extra["commands_forwarded"] > 0
+    assert hmi.extra["statuses"].get("200", 0) > 0
     assert targets.extra["gateway_running"] and targets.extra["plc_records"] > 0
     assert modbus.extra["framing_errors"] > 0 and modbus.extra["resync_violations"] == 0
     assert modbus.extra["plc_state"] == "RUN"
@@ -119,3 +123,24 @@ def test_an_st_loader_exception_is_a_crash_and_a_diagnostic_without_line_is_coun
     monkeypatch.setattr(plc.runtime, "load", flaky)
     t = br._fuzz_st_sources(30, seed=3)
     assert t.crashes == 10 and t.extra["unclear_errors"] == 10
+
+
+def test_an_hmi_handler_that_raises_is_a_crash(monkeypatch: pytest.MonkeyPatch) -> None:
+    from bench import fuzz_hmi
+    from hmi.server import HmiServer
+
+    async def broken(self: HmiServer, request: object) -> object:
+        raise KeyError("bug")
+
+    monkeypatch.setattr(HmiServer, "_state", broken)
+    t = fuzz_hmi.run(300, seed=3)
+    assert t.crashes > 0 and any("500" in f or "logged" in f for f in t.failures)
+
+
+def test_an_hmi_that_skips_the_csrf_check_is_counted(monkeypatch: pytest.MonkeyPatch) -> None:
+    from bench import fuzz_hmi
+    from hmi import server
+
+    monkeypatch.setattr(server, "csrf_ok", lambda session, header: True)
+    t = fuzz_hmi.run(600, seed=3)
+    assert t.extra["unauthorised_state_changes"] > 0

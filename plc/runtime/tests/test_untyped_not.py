@@ -31,7 +31,9 @@ MINIMAL = [
 
 
 @pytest.mark.parametrize(("stmt", "col", "ctx"), MINIMAL)
-def test_not_of_untyped_literal_without_bit_context_is_refused(stmt: str, col: int, ctx: str) -> None:
+def test_not_of_untyped_literal_without_bit_context_is_refused(
+    stmt: str, col: int, ctx: str
+) -> None:
     with pytest.raises(CheckError) as info:
         load(sources={"m.st": _program(stmt)})
     errors = [d for d in info.value.diagnostics if d.severity == "error"]
