@@ -669,6 +669,7 @@ def _fuzz_st_sources(n: int, seed: int) -> Tally:
     texts = [(p.name, p.read_text(encoding="utf-8")) for p in corpus]
     tally = Tally("ST sources")
     loaded = 0
+    slow: list[tuple[str, str]] = []
     for _ in range(n):
         name, text = rng.choice(texts)
         src = _mutate_st(rng, text)
@@ -694,10 +695,27 @@ def _fuzz_st_sources(n: int, seed: int) -> Tally:
             except Exception as exc:  # a program fault is the runtime's state, not an exception
                 tally.crashes += 1
                 tally.fail(f"scan: {type(exc).__name__}: {exc!s:.160}")
-        tally.timed(time.perf_counter() - t0, src[:80])
+        dt = time.perf_counter() - t0
+        tally.timed(dt, src[:80])
+        if dt > HANG_S:
+            slow.append((name, src))
     tally.extra.setdefault("unclear_errors", 0)
     tally.extra["loaded"] = loaded
+    tally.extra["hangs_on_recheck"] = sum(
+        _st_load_s(load, name, src) > HANG_S for name, src in slow
+    )
     return tally
+
+
+def _st_load_s(load: Any, name: str, src: str) -> float:
+    """Wall time of one more load and scan of a source that took over HANG_S in the run: on a
+    machine shared with other work a slow input may be the machine's, not the input's."""
+    t0 = time.perf_counter()
+    try:
+        load(sources={name: src}, watchdog_us=HANG_US).scan(1)
+    except Exception:  # noqa: BLE001 - only its time is asked here; the run counted the rest
+        pass
+    return time.perf_counter() - t0
 
 
 def _names_file_and_key(problem: str, path: Path) -> bool:
@@ -717,13 +735,34 @@ TARGET_EVERY_S = (0.005, 0.03)
 """A new target every U(5, 30) ms: 60 targets/s (a weedy row at 1 m/s)."""
 
 
+N_DROPS = 100
+N_STEPS = 100
+DROP_S = (0.05, 1.5)
+"""A dropped Modbus link is restored after U(50 ms, 1.5 s): shorter and longer than the PLC's
+heartbeat watchdog (500 ms)."""
+STEP_US = (3_000, 3_000_000)
+"""A PLC clock step: forward or backward, its size log-uniform in 3 ms - 3 s (beyond the
+estimator's ``step_us``, 2 ms: smaller steps are drift to it)."""
+LATE_MS = 5.0
+"""A target fired more than this after (before) its fire time is counted late (early). The PLC
+fires in the first scan at or after its time, less the valve's lead time (0 here): a few ms."""
+
+
+class LinkDropped(ConnectionResetError):
+    """What a request meets while the bench holds the Modbus link dropped."""
+
+
 class _PlcSwitch:
-    """The soft PLC's Modbus application layer, whichever life of it is running."""
+    """The soft PLC's Modbus application layer, whichever life of it is running; ``dropped``:
+    the link between gateway and PLC is down (every request fails, nothing reaches the PLC)."""
 
     def __init__(self, handler: Any) -> None:
         self.current = handler
+        self.dropped = False
 
     def handle(self, pdu: bytes) -> bytes:
+        if self.dropped:
+            raise LinkDropped("Modbus link dropped")
         return self.current.handle(pdu)
 
 
@@ -731,6 +770,9 @@ class _PlcSwitch:
 class FaultRun:
     kills: int = 0
     restarts: int = 0
+    drops: int = 0
+    steps: int = 0
+    step_sizes_us: list[int] = field(default_factory=list)
     targets: int = 0  # ids published
     future_at_fault: int = 0  # (fault, id) pairs: a target ahead of its fire time at a fault
     answered_after: int = 0  # of those: a fate published for the id after the fault
@@ -748,13 +790,24 @@ class FaultRun:
     limit_ms: dict[str, float] = field(default_factory=dict)
     over_limit: int = 0
     shots: int = 0  # valve switch-ons in the coil trace
+    fire_errors_ms: list[float] = field(default_factory=list)  # fired minus nearest fire time
+    late: dict[str, int] = field(default_factory=dict)  # by the last fault before the fire
+    early: dict[str, int] = field(default_factory=dict)
+    late_detail: list[str] = field(default_factory=list)
+    answered_by_kind: dict[str, list[int]] = field(default_factory=dict)  # kind: [answered, of]
     gateway_counters: dict[str, int] = field(default_factory=dict)
     virtual_s: float = 0.0
     wall_s: float = 0.0
 
 
 async def _fault_loop(  # noqa: C901
-    kills: int, restarts: int, seed: int, keep_image: bool = False, journal: bool = True
+    kills: int,
+    restarts: int,
+    seed: int,
+    keep_image: bool = False,
+    journal: bool = True,
+    drops: int = 0,
+    steps: int = 0,
 ) -> FaultRun:
     import dataclasses
 
@@ -801,6 +854,8 @@ async def _fault_loop(  # noqa: C901
     seen: set[tuple[int, int, int, int]] = set()
 
     restarted = [False]  # the reader starts again with the first scan of a new PLC life
+    fire_times: dict[int, list[int]] = {}  # every fire time published per id, PC ns
+    last_fault: list[tuple[int, str]] = [(0, "none")]
 
     def read_ring() -> None:
         if restarted[0]:
@@ -813,6 +868,23 @@ async def _fault_loop(  # noqa: C901
             if o.code == OC_FIRED and entry not in seen:  # an entry read twice is one shot
                 seen.add(entry)
                 fires[o.target_id] = fires.get(o.target_id, 0) + 1
+                # when it fired on the PC clock: now (this scan) less the PLC clock's advance
+                # since the stamp (the same PLC life and clock: the ring is read every scan)
+                t_fired = now_ns() - (rt.plc_clock_us() - o.plc_us) * 1000
+                wanted = fire_times.get(o.target_id)
+                if not wanted:
+                    continue
+                err_ms = min((t_fired - t for t in wanted), key=abs) / 1e6
+                run.fire_errors_ms.append(err_ms)
+                if abs(err_ms) > LATE_MS:
+                    kind = last_fault[0][1]
+                    box = run.late if err_ms > 0 else run.early
+                    box[kind] = box.get(kind, 0) + 1
+                    if len(run.late_detail) < 10:
+                        run.late_detail.append(
+                            f"id {o.target_id} {err_ms:+.1f} ms, "
+                            f"{(t_fired - last_fault[0][0]) / 1e6:.0f} ms after a {kind}"
+                        )
 
     rt.after_scan.append(read_ring)
     on_since: dict[str, int] = {}
@@ -880,6 +952,7 @@ async def _fault_loop(  # noqa: C901
 
     def publish(msg: m.TargetMessage) -> None:
         sent[msg.id] = msg
+        fire_times.setdefault(msg.id, []).append(msg.t_fire_ns)
         actions[(msg.id, msg.seq)] = msg.action
         published_ns[msg.id] = now_ns()
         if gw_box[0] is None:
@@ -958,9 +1031,12 @@ async def _fault_loop(  # noqa: C901
     op_task = asyncio.create_task(operator(), name="operator")
     while not (gw_box[0] and gw_box[0].plc_mode == 1):
         await asyncio.sleep(0.05)
-    faults = ["kill"] * kills + ["restart"] * restarts
+    faults = ["kill"] * kills + ["restart"] * restarts + ["drop"] * drops + ["step"] * steps
     rng.shuffle(faults)
     gap = sum(FAULT_GAP_S) / 2 + sum(KILL_DOWN_S) / 2
+    if drops:
+        gap += sum(DROP_S) / 2 * drops / len(faults)
+    plc_clock = [7_000_000, 40.0]  # the PLC clock's offset (us) and drift (ppm), as loaded
     until = now_ns() + int((len(faults) * gap + 2.0) * 1e9)
     pub_task = asyncio.create_task(publisher(until), name="publisher")
     checks: list[tuple[int, str, set[int]]] = []
@@ -968,7 +1044,22 @@ async def _fault_loop(  # noqa: C901
         await asyncio.sleep(rng.uniform(*FAULT_GAP_S))
         now = now_ns()
         checks.append((now, fault, future_targets(now)))
-        if fault == "kill":
+        last_fault[0] = (now, fault)
+        if fault == "drop":  # the cable pulled, then plugged in again
+            switch.dropped = True
+            await asyncio.sleep(rng.uniform(*DROP_S))
+            switch.dropped = False
+            run.drops += 1
+        elif fault == "step":  # the PLC's clock set forward or back (its RTC, a technician)
+            lo, hi = STEP_US
+            size = round(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+            step_us = size if rng.random() < 0.5 else -size
+            plc_clock[0] += step_us
+            with rt.io_lock:
+                rt.set_clock(plc_clock[0], plc_clock[1])
+            run.steps += 1
+            run.step_sizes_us.append(step_us)
+        elif fault == "kill":
             gw = gw_box[0]
             assert gw is not None
             gw_box[0] = None
@@ -1012,10 +1103,13 @@ async def _fault_loop(  # noqa: C901
     for t_rx, f in fates:
         by_id.setdefault(f.id, []).append((t_rx, f))
     for t_fault, kind, ids in checks:
+        box = run.answered_by_kind.setdefault(kind, [0, 0])
         for tid in ids:
             run.future_at_fault += 1
+            box[1] += 1
             if any(t_rx > t_fault for t_rx, _ in by_id.get(tid, [])):
                 run.answered_after += 1
+                box[0] += 1
             else:
                 run.lost.append(tid)
                 if len(run.lost_detail) < 10:
@@ -1050,14 +1144,21 @@ def run_faults(
     seed: int = 1,
     keep_image: bool = False,
     journal: bool = True,
+    drops: int = 0,
+    steps: int = 0,
 ) -> FaultRun:
-    """Gateway kills and soft PLC restarts during one pass, on virtual time. A restart is a
-    power cycle (variables and the Modbus image lost) or, with ``keep_image``, a warm restart
-    of the program that keeps the Modbus image (the last mailbox batch still in it)."""
+    """Gateway kills, soft PLC restarts, Modbus link drops and PLC clock steps during one pass,
+    in random order, on virtual time. A restart is a power cycle (variables and the Modbus image
+    lost) or, with ``keep_image``, a warm restart of the program that keeps the Modbus image (the
+    last mailbox batch still in it); a drop fails every Modbus request for
+    U(:data:`DROP_S`); a step moves the PLC clock by :data:`STEP_US` either way."""
     from demo.virtual import VIRTUAL_START_NS
     from sim.virtual_loop import run
 
-    return run(_fault_loop(kills, restarts, seed, keep_image, journal), start_ns=VIRTUAL_START_NS)
+    return run(
+        _fault_loop(kills, restarts, seed, keep_image, journal, drops, steps),
+        start_ns=VIRTUAL_START_NS,
+    )
 
 
 def fault_figures(r: FaultRun, command: str) -> list[dict[str, Any]]:
@@ -1070,7 +1171,7 @@ def fault_figures(r: FaultRun, command: str) -> list[dict[str, Any]]:
         f"{TARGET_EVERY_S[1] * 1e3:.0f} ms, 1 in 6 re-planned, 1 in 20 cancelled), an operator "
         f"acknowledging and selecting AUTO; {r.virtual_s:.0f} s virtual, {r.wall_s:.0f} s wall"
     )
-    return [
+    out = [
         {"name": "faults injected: gateway kills / PLC restarts", "value": f"{r.kills} / {r.restarts}",
          "unit": "", "command": command, "note": where},
         {"name": "targets ahead at a fault, answered after it", "value":
@@ -1089,6 +1190,34 @@ def fault_figures(r: FaultRun, command: str) -> list[dict[str, Any]]:
          f"{r.fired_twice[:8]}"},
         {"name": "valve on-times above the PLC's maximum", "value": r.over_limit, "unit": "shots",
          "command": command, "note": f"coil trace; longest: {over}"},
+    ]  # fmt: skip
+    if r.drops or r.steps:
+        fig = fault_figures_new(r, command)
+        return [*out, *fig]
+    return out
+
+
+def fault_figures_new(r: FaultRun, command: str) -> list[dict[str, Any]]:
+    """The figures of link drops and clock steps (added to :func:`fault_figures`)."""
+    errs = sorted(r.fire_errors_ms)
+    by_kind = ", ".join(f"{k} {a} of {n}" for k, (a, n) in sorted(r.answered_by_kind.items()))
+    fwd = sum(1 for x in r.step_sizes_us if x > 0)
+    return [
+        {"name": "faults injected: Modbus link drops / PLC clock steps",
+         "value": f"{r.drops} / {r.steps}", "unit": "", "command": command,
+         "note": f"drops of {DROP_S[0] * 1e3:.0f}-{DROP_S[1] * 1e3:.0f} ms (every request fails); "
+         f"steps of the PLC clock {STEP_US[0] / 1e3:.0f} ms - {STEP_US[1] / 1e6:.0f} s, "
+         f"{fwd} forward, {r.steps - fwd} back"},
+        {"name": "targets ahead at a fault, answered after it, by fault", "value": by_kind,
+         "unit": "(fault, target) pairs", "command": command, "note": ""},
+        {"name": "targets fired late / early", "value":
+         f"{sum(r.late.values())} / {sum(r.early.values())}", "unit": "targets",
+         "command": command, "note": f"more than {LATE_MS:.0f} ms after / before the nearest "
+         f"fire time published for the target (truth: the PLC's ring, the PLC clock's known "
+         f"offset); by the last fault before: late {r.late}, early {r.early}; of "
+         f"{len(errs)} fired: error median {_pct(errs, 50):+.2f} ms, min "
+         f"{errs[0] if errs else 0:+.2f}, max {errs[-1] if errs else 0:+.2f} ms; "
+         f"{'; '.join(r.late_detail[:5])}"},
     ]  # fmt: skip
 
 
@@ -1180,11 +1309,17 @@ def main(quick: bool = False, seed: int = 1, parts: str = "fuzz,faults") -> list
     if kinds:
         for t in run_fuzz(N_QUICK if quick else N_FULL, seed, kinds):
             out += figures_of(t, command)
-    if "faults" in asked:
+    if "faults" in asked or "kills" in asked:
         n = N_QUICK_FAULTS if quick else None
         t0 = time.monotonic()
         r = run_faults(n or N_KILLS, n or N_RESTARTS, seed)
         log.info("fault injection: %.1f s", time.monotonic() - t0)
+        out += fault_figures(r, command)
+    if "faults" in asked or "links" in asked:  # link drops and clock steps, a pass of their own
+        n = N_QUICK_FAULTS if quick else None
+        t0 = time.monotonic()
+        r = run_faults(0, 0, seed, drops=n or N_DROPS, steps=n or N_STEPS)
+        log.info("link drops and clock steps: %.1f s", time.monotonic() - t0)
         out += fault_figures(r, command)
     return out
 
@@ -1197,7 +1332,8 @@ if __name__ == "__main__":
         "--parts",
         default="fuzz,faults",
         help="comma-separated: fuzz (every fuzzed kind) or some of "
-        f"{', '.join(FUZZ_KINDS)}; faults (default: fuzz,faults)",
+        f"{', '.join(FUZZ_KINDS)}; faults (both passes) or kills (gateway kills, PLC restarts) "
+        "or links (link drops, clock steps) (default: fuzz,faults)",
     )
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")

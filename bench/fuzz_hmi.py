@@ -37,6 +37,7 @@ would be answered 429 before reaching the code under test); the limits themselve
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import logging
 import random
@@ -45,6 +46,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from bench.bench_reliability import (
+    HANG_S,
     ODD_VALUES,
     ModelFuzzer,
     Tally,
@@ -521,6 +523,7 @@ async def fuzz_hmi(n: int, seed: int) -> Tally:
     gateway_timeouts = 0
     commands_sent = 0
     waited = 0
+    slow: list[Req] = []
     try:
         async with rig(
             login=None,
@@ -592,7 +595,10 @@ async def fuzz_hmi(n: int, seed: int) -> Tally:
                     tally.crashes += 1
                     tally.fail(f"{type(exc).__name__}: {exc} on {req.data[:120]!r}")
                     status, raw = None, b""
-                tally.timed(time.perf_counter() - t0, req.data[:80])
+                dt = time.perf_counter() - t0
+                tally.timed(dt, req.data[:80])
+                if dt > HANG_S:
+                    slow.append(req)
                 after = _state(server, gw)
                 key = str(status) if status is not None else "none"
                 statuses[key] = statuses.get(key, 0) + 1
@@ -635,6 +641,13 @@ async def fuzz_hmi(n: int, seed: int) -> Tally:
             if not await alive():
                 tally.crashes += 1
                 tally.fail("server dead at the end")
+            rechecked = 0
+            for req in slow:  # once more: on a shared machine a slow input may be the machine's
+                t0 = time.perf_counter()
+                with contextlib.suppress(TimeoutError, OSError):
+                    await _exchange(port, req.data, req.head, READ_TIMEOUT_S)
+                rechecked += time.perf_counter() - t0 > HANG_S
+                await keep_sessions()
             tally.extra = {
                 "statuses": dict(sorted(statuses.items())),
                 "commands_forwarded": commands_sent,
@@ -642,6 +655,7 @@ async def fuzz_hmi(n: int, seed: int) -> Tally:
                 "no_answer_to_well_formed": no_answer_well_formed,
                 "gateway_timeouts": gateway_timeouts,
                 "unanswered_incomplete": waited,
+                "hangs_on_recheck": rechecked,
             }
     finally:
         for lg in watched:

@@ -144,3 +144,18 @@ def test_an_hmi_that_skips_the_csrf_check_is_counted(monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(server, "csrf_ok", lambda session, header: True)
     t = fuzz_hmi.run(600, seed=3)
     assert t.extra["unauthorised_state_changes"] > 0
+
+
+def test_link_drops_and_clock_steps_quick_run() -> None:
+    r = br.run_faults(0, 0, seed=5, drops=3, steps=3)
+    assert (r.drops, r.steps, r.kills, r.restarts) == (3, 3, 0, 0)
+    assert len(r.step_sizes_us) == 3 and all(
+        br.STEP_US[0] <= abs(x) <= br.STEP_US[1] for x in r.step_sizes_us
+    )
+    assert set(r.answered_by_kind) == {"drop", "step"}
+    assert r.future_at_fault > 0 and r.answered_after == r.future_at_fault, r.lost_detail
+    assert r.fired > 0 and r.fired_twice == [] and r.over_limit == 0
+    assert len(r.fire_errors_ms) == r.fired  # every shot timed against its fire time
+    assert sum(r.late.values()) + sum(r.early.values()) == sum(
+        abs(e) > br.LATE_MS for e in r.fire_errors_ms
+    )
