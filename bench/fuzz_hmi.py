@@ -337,7 +337,8 @@ class HmiFuzzer:
         want, route = rng.choices(self.ROUTES, self.WEIGHTS)[0]
         method, method_ok = self._method(want)
         path, routed = self._path(route)
-        req = Req(b"", method=method, route=route, routed=routed and method_ok)
+        # routed: the path and the method of a route (a POST aimed at a GET route is a POST)
+        req = Req(b"", method=method, route=route, routed=routed and (method, route) in self.ROUTES)
         headers: list[tuple[str, str]] = []
         # Host
         r = rng.random()
