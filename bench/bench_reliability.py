@@ -28,17 +28,23 @@ Kinds (each driven in this process, seeded, so a run can be repeated exactly):
 Counted per kind: inputs, rejected cleanly, crashes (an exception escaping the handler, one the
 handler caught as a bug: ``handler_errors``, the soft PLC's internal-error answer, or the running
 gateway / PLC task ending), hangs (one input taking longer than :data:`HANG_S` of wall time, as
-measured here), and the slowest input.
+measured here; each such input is timed once more after the run: ``hangs_on_recheck``), and
+the slowest input.
 
 Faults (:func:`run_faults`, on virtual time): 100 gateway kills and 100 soft PLC power cycles in
 random order during one pass of the real ST application and the real gateway (with its journal),
 targets from a synthetic publisher; truth from the PLC (its outcome ring read after every scan,
-the coil trace). Counted: the targets ahead of their fire time at a fault that got a fate after
-it, the targets fired more than once, the valve on-times above the PLC's limits
-(``CylMaxOnMs``, ``NozzleMaxOnMs``). docs/testing.md says more.
+the coil trace). Then a second pass with 100 Modbus link drops (every request between gateway
+and PLC fails for U(:data:`DROP_S`), then the link is back) and 100 steps of the PLC clock
+(:data:`STEP_US`, forward or back). Counted: the targets ahead of their fire time at a fault that
+got a fate after it, the targets fired more than once, fired late or early (more than
+:data:`LATE_MS` from the nearest fire time published for them), the valve on-times above the
+PLC's limits (``CylMaxOnMs``, ``NozzleMaxOnMs``). docs/testing.md and docs/reliability.md say
+more.
 
-    python -m bench reliability                            # everything (about 17 min)
-    python -m bench.bench_reliability --parts faults       # only the fault injection
+    python -m bench reliability                            # everything (about 40 min)
+    python -m bench.bench_reliability --parts faults       # only the fault injection (2 passes)
+    python -m bench.bench_reliability --parts links        # only link drops and clock steps
     python -m bench.bench_reliability --parts st           # only one fuzzed kind (see FUZZ_KINDS)
     python -m bench.bench_reliability --quick              # small counts: a test of the bench
 """
@@ -790,6 +796,7 @@ class FaultRun:
     limit_ms: dict[str, float] = field(default_factory=dict)
     over_limit: int = 0
     shots: int = 0  # valve switch-ons in the coil trace
+    auto_selects: int = 0  # times the operator found the PLC out of AUTO (SAFE) and re-selected
     fire_errors_ms: list[float] = field(default_factory=list)  # fired minus nearest fire time
     late: dict[str, int] = field(default_factory=dict)  # by the last fault before the fire
     early: dict[str, int] = field(default_factory=dict)
@@ -938,6 +945,7 @@ async def _fault_loop(  # noqa: C901
             if gw is None or not gw.ready.is_set() or not gw.clock_estimate().valid:
                 continue
             if gw.plc_mode != 1:
+                run.auto_selects += 1
                 try:
                     await gw.command("ack_fault", b"")
                     await gw.command("mode", b'{"mode": "auto"}')
@@ -1187,7 +1195,8 @@ def fault_figures(r: FaultRun, command: str) -> list[dict[str, Any]]:
          "command": command, "note": f"the PLC's outcome ring read after every scan (truth): "
          f"{r.fired} fired once, {r.fired_reported} of them reported fired; {r.shots} valve "
          f"switch-ons in the coil trace; twice: "
-         f"{r.fired_twice[:8]}"},
+         f"{r.fired_twice[:8]}; the operator found the PLC out of AUTO {r.auto_selects} "
+         f"times (0.1 s rounds); gateway fates cleared {r.gateway_counters.get('fate_cleared', 0)}"},
         {"name": "valve on-times above the PLC's maximum", "value": r.over_limit, "unit": "shots",
          "command": command, "note": f"coil trace; longest: {over}"},
     ]  # fmt: skip
