@@ -45,6 +45,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from yarl import URL
+
 from bench.bench_reliability import (
     HANG_S,
     ODD_VALUES,
@@ -222,7 +224,10 @@ class HmiFuzzer:
             "/api/cmd/" + "m" * 500, "/api/cmd/manual/../mode", "/api/cmd/%6d%6f%64%65",
             "/\\api\\state",
         ]  # fmt: skip
-        return rng.choice(variants), False
+        path = rng.choice(variants)
+        # a variant may be the route itself: percent-escapes of unreserved characters decode to
+        # the same path (RFC 3986 2.3: /api/cmd/%6d%6f%64%65 is /api/cmd/mode)
+        return path, path.startswith("/") and URL(path).path == route
 
     def _cookie(self) -> tuple[str | None, int, str, bool]:
         """``(Cookie header or None, role of a live session in it, its token, doubled)``."""

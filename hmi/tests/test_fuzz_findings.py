@@ -208,3 +208,26 @@ def test_a_malformed_request_and_a_client_gone_mid_body_log_no_traceback(
     bad = [rec for rec in caplog.records if rec.levelno >= logging.ERROR or rec.exc_info]
     assert bad == []
     assert any("refused a malformed request" in rec.getMessage() for rec in caplog.records)
+
+
+def test_a_percent_encoded_command_name_needs_the_same_role_and_token() -> None:
+    """``/api/cmd/%6d%6f%64%65`` is ``/api/cmd/mode`` (RFC 3986 2.3): the fuzz's oracle took it
+    for another path once; the rules apply to it as to the plain name."""
+
+    async def scenario(r: Rig) -> None:
+        mode = b'{"payload": {"mode": "manual"}}'
+        path = "/api/cmd/%6d%6f%64%65"
+        status, _ = await raw(r, request(r, path, mode, session=False))
+        assert status == 401
+        no_token = request(r, path, mode).replace(f"{CSRF_HEADER}: {r.csrf}".encode(), b"X-N: 1")
+        status, _ = await raw(r, no_token)
+        assert status == 403
+        assert r.gateway is not None and r.gateway.queries == []
+        await r.login("vera")  # a viewer
+        status, _ = await raw(r, request(r, path, mode))
+        assert status == 403 and r.gateway.queries == []
+        await r.login("ana")  # a technician, with the token
+        status, _ = await raw(r, request(r, path, mode))
+        assert status == 200 and [q[0] for q in r.gateway.queries] == ["mode"]
+
+    run(scenario)
