@@ -64,6 +64,15 @@ STATUS_READ = tuple(
 
 LINT_MIN, LINT_MAX = -(2**63), 2**63 - 1
 """A record's fire time is a LINT of microseconds on the PLC clock."""
+CLOCK_WARMUP_S = 1.0
+"""A gateway that has not had a valid clock estimate yet in its life (just started, e.g. by its
+supervisor after a crash) leaves the PLC's ``ClockSyncValid`` as the PLC holds it for at most this
+long after its first connection, writing only the heartbeat: a 0 there would put a PLC in AUTO in
+SAFE (and clear its lists) for the ~50 ms a fresh estimate takes, although the previous gateway's
+verdict, and every fire time the PLC holds, are still right (the PC clock is the machine's
+monotonic clock; a PLC restart or a clock step is detected as before). No target is sent before
+this gateway's own estimate is valid; after its first valid estimate, or this long without one,
+``ClockSyncValid`` follows the verdict as always."""
 DETAIL_MAX = 300
 RESTORED_UNKNOWN = (
     "outcome not known: its fire time passed while no gateway ran and the PLC's outcome ring "
@@ -234,6 +243,8 @@ class Gateway:
         self._command_word = 0
         self._status: dict[str, Any] = {}
         self._clock_valid_written: int | None = None
+        self._clock_valid_once = False  # a valid estimate seen in this gateway's life
+        self._t_first_connect_ns: int | None = None
         self._connected_once = False
         self.plc_mode: int | None = None  # last Mode read (None: not known yet)
         self._session_confirmed = False
@@ -421,6 +432,8 @@ class Gateway:
         elif echo != self.session_id:
             self._session_confirmed = False
         self._connected_once = True
+        if self._t_first_connect_ns is None:
+            self._t_first_connect_ns = now_ns()
         if not self._session_confirmed:
             await self._write_session()
         plc_last = view.get("MbxResult", 0)
@@ -1096,9 +1109,19 @@ class Gateway:
         if not self._session_confirmed and now_ns() - self._session_written_ns > 20_000_000:
             await self._write_session()
         self._heartbeat = self._heartbeat % 65535 + 1
-        valid = 1 if self.clock.estimate().valid else 0
+        est = self.clock.estimate()
+        valid = 1 if est.valid else 0
+        self._clock_valid_once |= est.valid
         hb = self.map["HeartbeatIn"]
         cv = self.map["ClockSyncValid"]
+        t0 = self._t_first_connect_ns
+        if (
+            not self._clock_valid_once
+            and est.steps == 0
+            and (t0 is None or now_ns() - t0 < CLOCK_WARMUP_S * 1e9)
+        ):
+            await self.link.write(hb.address, [self._heartbeat])  # see CLOCK_WARMUP_S
+            return
         if cv.address == hb.address + 1:
             await self.link.write(hb.address, [self._heartbeat, valid])
         else:

@@ -429,9 +429,12 @@ _FATE_TEXT = {
     Fate.BUSY: "the cylinder of that lane is busy then: route it to the other rank",
     Fate.NOT_AUTO: "the PLC refused an ADD/UPDATE because it was not in AUTO",
     Fate.CLEARED: (
-        "final: the PLC went to SAFE and cleared its lists: the target will not fire (`plc_code` "
-        "3: the PLC named it in its outcome ring; 0: the gateway saw SAFE and the ring had "
-        "overflowed)"
+        "final: the target will not fire (again). `plc_code` 3: the PLC went to SAFE and cleared "
+        "it from its list (its outcome ring says so). `plc_code` 0, the gateway's reading, "
+        "`detail` says which: the PLC went to SAFE and the ring had overflowed (not fired); or "
+        "its outcome cannot be known, because the PLC restarted after its fire time or its fire "
+        "time passed while no gateway ran and the ring no longer held it (it may have fired "
+        "then)"
     ),
     Fate.EXPIRED: "its fire time passed before the gateway could send it (no link, no valid "
     "clock, PLC not in AUTO)",
