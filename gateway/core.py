@@ -80,6 +80,13 @@ RESTORED_UNKNOWN = (
 )
 """Detail of the final fate (``cleared``, plc_code 0) of a target taken back from the journal
 whose outcome the PLC's ring had overwritten."""
+OUTCOME_LOST = (
+    "outcome not known: no outcome of it was read by forget_after_s past its fire time (lost in "
+    "the PLC's outcome ring's overflow, e.g. while the link was down); fired or not, it never "
+    "fires again"
+)
+"""Detail of the final fate (``cleared``, plc_code 0) of a target the PLC held whose outcome the
+gateway never read (before: forgotten without a fate)."""
 """Longest reason the gateway puts into a fate's ``detail`` from an exception or a validation."""
 
 FC23_MAX_WRITE_WORDS = 121
@@ -1092,8 +1099,14 @@ class Gateway:
             for t in list(self.targets.values()):
                 if t.in_plc and not t.queued and not t.inflight and t.msg.t_fire_ns + keep_ns < now:
                     t.in_plc = False
-                    if t.restored:  # no outcome of it in the ring the new gateway could read
-                        self._fate(t, m.Fate.CLEARED, True, detail=RESTORED_UNKNOWN)
+                    # no outcome of it was read: taken back from the journal after the ring
+                    # had moved on, or lost in the ring's overflow (a link drop, a SAFE)
+                    self._fate(
+                        t,
+                        m.Fate.CLEARED,
+                        True,
+                        detail=RESTORED_UNKNOWN if t.restored else OUTCOME_LOST,
+                    )
                     self._forget(t)
             if self.journal is not None and self.journal.due:
                 self.journal.compact(

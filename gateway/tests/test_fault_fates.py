@@ -175,3 +175,26 @@ def test_targets_taken_back_after_their_fire_time_get_a_final_fate(
             await plc.stop()
 
     asyncio.run(body())
+
+
+def test_a_target_whose_outcome_is_never_read_gets_a_final_fate(
+    zenoh_pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    """An outcome lost in the ring's overflow (a link drop, a SAFE clearing more than the ring
+    holds) left the target at ``accepted`` and the gateway forgot it without a word."""
+    a, b = zenoh_pair
+
+    async def body() -> None:
+        async with fake_plc_rig(a, b, forget_after_s=0.3) as rig:
+            plc, unit, fates, pub = rig.plc, rig.unit, rig.fates, rig.pub
+            plc._outcome = lambda *args: None  # type: ignore[method-assign]  # lost, as in an overflow
+            t_fire = time.monotonic_ns() + S // 5
+            pub.put(m.encode(target(unit, 6301, t_fire, seq=1)))
+            await until(lambda: m.Fate.ACCEPTED in fates.of(6301), 5, "accepted")
+            await until(lambda: 6301 in plc.stats.fired, 5, "fired by the PLC")
+            await until(lambda: m.Fate.CLEARED in fates.of(6301), 5, "a final fate")
+            last = fates.of_id(6301)[-1]
+            assert last.fate == m.Fate.CLEARED and last.final and last.plc_code == 0
+            assert last.detail.startswith("outcome not known")
+
+    asyncio.run(body())
