@@ -29,9 +29,8 @@ import statistics
 import sys
 import time
 
-from plc.tests.appdriver import FRONT, REAR, SPRAY, AppPlc, add, cancel, load_app
-
 from plc.runtime.engine import quiet_gc
+from testkit.appdriver import FRONT, REAR, SPRAY, AppPlc, add, cancel, load_app
 
 logger = logging.getLogger(__name__)
 

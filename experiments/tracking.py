@@ -1,6 +1,6 @@
 """Tracking error against terrain, growth stage and speed (the paper's Figs. 11-13).
 
-Each point is one simulated pass through the tracker alone (``vision.tracker.sim_eval.evaluate``:
+Each point is one simulated pass through the tracker alone (``sim.tracker_eval.evaluate``:
 the simulator's plants as detections after the paper's 0.138 s delay), measured against the
 simulator's truth: intra-camera RMSE (every predicted pixel of every weed in the camera that
 tracks it) and hand-over RMSE (the measured pixel of each accepted inter-camera alignment), in

@@ -160,6 +160,8 @@ class Gateway(SessionRoom, TargetRoom, MailboxRoom, StatusRoom, CommandRoom):
         self._command_word = 0
         self._status: dict[str, Any] = {}
         self._clock_valid_written: int | None = None
+        self._clock_valid_once = False  # a valid estimate seen in this gateway's life
+        self._t_first_connect_ns: int | None = None
         self._connected_once = False
         self.plc_mode: int | None = None  # last Mode read (None: not known yet)
         self._session_confirmed = False

@@ -63,6 +63,8 @@ class SessionRoom:
         elif echo != self.session_id:
             self._session_confirmed = False
         self._connected_once = True
+        if self._t_first_connect_ns is None:
+            self._t_first_connect_ns = now_ns()
         if not self._session_confirmed:
             await self._write_session()
         plc_last = view.get("MbxResult", 0)

@@ -33,6 +33,15 @@ STATUS_READ = tuple(
     n for n in PLC_WRITES if n not in ("ClockEchoUs", "PlcClockUs", "ClockEchoReply")
 )
 """What the status loop reads (the clock registers are clocksync's business)."""
+CLOCK_WARMUP_S = 1.0
+"""A gateway that has not had a valid clock estimate yet in its life (just started, e.g. by its
+supervisor after a crash) leaves the PLC's ``ClockSyncValid`` as the PLC holds it for at most this
+long after its first connection, writing only the heartbeat: a 0 there would put a PLC in AUTO in
+SAFE (and clear its lists) for the ~50 ms a fresh estimate takes, although the previous gateway's
+verdict, and every fire time the PLC holds, are still right (the PC clock is the machine's
+monotonic clock; a PLC restart or a clock step is detected as before). No target is sent before
+this gateway's own estimate is valid; after its first valid estimate, or this long without one,
+``ClockSyncValid`` follows the verdict as always."""
 
 
 class StatusRoom:
@@ -43,9 +52,19 @@ class StatusRoom:
         if not self._session_confirmed and now_ns() - self._session_written_ns > 20_000_000:
             await self._write_session()
         self._heartbeat = self._heartbeat % 65535 + 1
-        valid = 1 if self.clock.estimate().valid else 0
+        est = self.clock.estimate()
+        valid = 1 if est.valid else 0
+        self._clock_valid_once |= est.valid
         hb = self.map["HeartbeatIn"]
         cv = self.map["ClockSyncValid"]
+        t0 = self._t_first_connect_ns
+        if (
+            not self._clock_valid_once
+            and est.steps == 0
+            and (t0 is None or now_ns() - t0 < CLOCK_WARMUP_S * 1e9)
+        ):
+            await self.link.write(hb.address, [self._heartbeat])  # see CLOCK_WARMUP_S
+            return
         if cv.address == hb.address + 1:
             await self.link.write(hb.address, [self._heartbeat, valid])
         else:
