@@ -7,11 +7,21 @@ from __future__ import annotations
 import pytest
 
 from bench import bench_reliability as br
+from bench import fuzz_hmi
+
+#: In the suite an input counts as hung only past this (s): the bench's 1 s (HANG_S) is a
+#: measurement of wall time on the machine it runs on, and under CI's load a slow but finished
+#: input passed it (ST loads of 1.0-2.2 s, the same on the commit before); a real hang (a loop
+#: that never ends) still fails here.
+SUITE_HANG_S = 30.0
 
 
 @pytest.fixture(scope="module")
 def quick() -> list[br.Tally]:
-    return br.run_fuzz(br.N_QUICK, seed=7)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(br, "HANG_S", SUITE_HANG_S)
+        mp.setattr(fuzz_hmi, "HANG_S", SUITE_HANG_S)
+        return br.run_fuzz(br.N_QUICK, seed=7)
 
 
 def test_quick_run_is_clean(quick: list[br.Tally]) -> None:
