@@ -300,17 +300,11 @@ class Classifier:
         return np.asarray(probs, np.float32)
 
 
-def check_contract_v2(session: ort.InferenceSession, classes: list[str], source: str) -> None:
-    """Check the graph of a loaded model against contract v2 (one image in, scores per pixel).
-
-    Raises
-    ------
-    ContractError
-        With every difference found, naming ``source``.
-    """
+def image_input_problems(inputs: dict[str, Any]) -> list[str]:
+    """What differs from the contract's one image input (contracts v2 and v3): its name
+    ``image``, float, shape [1, channels, H, W] with H and W dynamic. ``inputs``: the session's
+    inputs by name."""
     problems: list[str] = []
-    inputs = {i.name: i for i in session.get_inputs()}
-    outputs = {o.name: o for o in session.get_outputs()}
     if IMAGE_INPUT not in inputs:
         problems.append(f"no input named '{IMAGE_INPUT}' (found {sorted(inputs)})")
     others = sorted(set(inputs) - {IMAGE_INPUT})
@@ -333,6 +327,21 @@ def check_contract_v2(session: ort.InferenceSession, classes: list[str], source:
                 f"input '{IMAGE_INPUT}' shape: expected [1, {len(CHANNELS_V2)}, H, W] with H and "
                 f"W dynamic, got {_dim_str(shape)}"
             )
+    return problems
+
+
+def check_contract_v2(session: ort.InferenceSession, classes: list[str], source: str) -> None:
+    """Check the graph of a loaded model against contract v2 (one image in, scores per pixel).
+
+    Raises
+    ------
+    ContractError
+        With every difference found, naming ``source``.
+    """
+    problems: list[str] = []
+    inputs = {i.name: i for i in session.get_inputs()}
+    outputs = {o.name: o for o in session.get_outputs()}
+    problems += image_input_problems(inputs)
     if SCORES_OUTPUT not in outputs:
         problems.append(f"no output named '{SCORES_OUTPUT}' (found {sorted(outputs)})")
     else:

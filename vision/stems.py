@@ -36,10 +36,10 @@ from vision.classifier import (
     SCORES_OUTPUT,
     ContractError,
     _dim_str,
-    _is_batch_dim,
     _probabilities,
     _session,
     _v2_metadata_problems,
+    image_input_problems,
     read_metadata,
 )
 from vision.components import Component
@@ -120,28 +120,7 @@ def check_contract_v3(session: Any, classes: list[str], n_stem: int, source: str
     problems: list[str] = []
     inputs = {i.name: i for i in session.get_inputs()}
     outputs = {o.name: o for o in session.get_outputs()}
-    if IMAGE_INPUT not in inputs:
-        problems.append(f"no input named '{IMAGE_INPUT}' (found {sorted(inputs)})")
-    others = sorted(set(inputs) - {IMAGE_INPUT})
-    if others:
-        problems.append(f"input name(s) {others} are not in the contract (only '{IMAGE_INPUT}')")
-    if IMAGE_INPUT in inputs:
-        x = inputs[IMAGE_INPUT]
-        if x.type != "tensor(float)":
-            problems.append(f"input '{IMAGE_INPUT}' dtype: expected tensor(float), got {x.type}")
-        shape = list(x.shape)
-        ok = (
-            len(shape) == 4
-            and (shape[0] == 1 or _is_batch_dim(shape[0]))
-            and shape[1] == len(CHANNELS_V2)
-            and _is_batch_dim(shape[2])
-            and _is_batch_dim(shape[3])
-        )
-        if not ok:
-            problems.append(
-                f"input '{IMAGE_INPUT}' shape: expected [1, {len(CHANNELS_V2)}, H, W] with H and "
-                f"W dynamic, got {_dim_str(shape)}"
-            )
+    problems += image_input_problems(inputs)
     for name, channels, what in (
         (SCORES_OUTPUT, len(classes), f"the metadata classes {classes}"),
         (STEMS_OUTPUT, n_stem, "the metadata stem_classes"),
