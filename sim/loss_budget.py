@@ -629,7 +629,7 @@ class _Context:
         passed = world.plants_passed()
         self.cls_of: dict[int, str] = {s.plant_id: s.cls for s in passed}
         # stems (field frame), for the weeds too near a crop to be treated at all
-        self.specs = {s.plant_id: (s.x_mm, s.y_mm) for s in passed}
+        self.stems = {s.plant_id: (s.x_mm, s.y_mm) for s in passed}
         self.crop_stems = [(s.x_mm, s.y_mm) for s in passed if s.cls == "crop"]
         bolt_mm = (
             min(
@@ -692,7 +692,7 @@ class _Context:
         w = self._weed(p)
         if w.outcome in ("treated", "outside_view"):
             return w
-        stem = self.specs.get(p.plant_id)
+        stem = self.stems.get(p.plant_id)
         if stem is None or not self.crop_stems:
             return w
         d = min(math.hypot(cx - stem[0], cy - stem[1]) for cx, cy in self.crop_stems)

@@ -789,19 +789,17 @@ class PredictiveController:
             return None, "no_tool", nozzle_busy or "the weed does not reach the cylinders"
         free = [o for o in opts if o.safe and not o.busy and in_time(o)]
         hold = self._hold_mm(previous)
-        usable = [
-            o for o in free
-            if o.reaches or (previous is not None and o.rank.name == previous.list
-                             and o.offset_mm <= hold)
-        ]  # fmt: skip
+
+        def in_reach(o: _Option) -> bool:  # within reach, or a published stamp within its hold
+            return o.reaches or (
+                previous is not None and o.rank.name == previous.list and o.offset_mm <= hold
+            )
+
+        usable = [o for o in free if in_reach(o)]
         if not usable:
             # the decisive reason: a crop, when every bolt that would reach the weed comes near
             # a crop's centre (a free lane out of reach is no alternative to a blocked one)
-            reaching = [
-                o for o in opts
-                if o.reaches or (previous is not None and o.rank.name == previous.list
-                                 and o.offset_mm <= hold)
-            ]  # fmt: skip
+            reaching = [o for o in opts if in_reach(o)]
             if not any(o.safe for o in (reaching or opts)):
                 what = "the spray and the bolts" if spray_near_crop else "the bolts"
                 if reaching and any(o.safe for o in opts):
@@ -1152,7 +1150,6 @@ class PredictiveController:
         """Release the memory of a finished object (the tracker no longer knows it)."""
         self._done.discard(object_id)
         self._decisions.pop(object_id, None)
-
         self._counted = {k for k in self._counted if k[1] != object_id}
 
     def decision_of(self, object_id: int) -> ControlDecision | None:
